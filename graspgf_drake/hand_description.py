@@ -196,6 +196,9 @@ ACTUATED_UPPER = np.array([JOINT_BY_NAME[n].upper for n in ACTUATED_JOINTS])
 UNDERACTUATED_LOWER = np.array([JOINT_BY_NAME[n].lower for n in UNDERACTUATED_JOINTS])
 UNDERACTUATED_UPPER = np.array([JOINT_BY_NAME[n].upper for n in UNDERACTUATED_JOINTS])
 
+# Coulomb friction of the hand's collision geometry (rubber-like finger pads).
+HAND_FRICTION = 1.0
+
 # Finger PD gains (N m/rad, N m s/rad) for every actuated joint.
 FINGER_KP = 4.0
 FINGER_KD = 0.08

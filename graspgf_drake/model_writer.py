@@ -47,7 +47,11 @@ def _link_xml(link: hd.Link, pose_xml: str) -> str:
     for k, geom in enumerate(link.geometry):
         pose, g = _geometry_xml(geom)
         out += [f'      <collision name="{link.name}_collision_{k}">', f"        <pose>{pose}</pose>",
-                f"        <geometry>{g}</geometry>", "      </collision>",
+                f"        <geometry>{g}</geometry>",
+                "        <drake:proximity_properties>"
+                f"<drake:mu_dynamic>{hd.HAND_FRICTION:.6g}</drake:mu_dynamic>"
+                f"<drake:mu_static>{hd.HAND_FRICTION:.6g}</drake:mu_static></drake:proximity_properties>",
+                "      </collision>",
                 f'      <visual name="{link.name}_visual_{k}">', f"        <pose>{pose}</pose>",
                 f"        <geometry>{g}</geometry>",
                 f"        <material><diffuse>{_f(*link.color)}</diffuse></material>", "      </visual>"]

@@ -1,0 +1,92 @@
+"""The typed scenario that configures a station, loadable from YAML.
+
+Modelled on drake's ``examples/hardware_sim`` and manipulation's ``MakeHardwareStation``: one
+dataclass says what to build (variant, plant settings, gains, where things are), YAML files in
+``scenarios/`` pick values, and the builder in :mod:`graspgf_drake.station` reads nothing else.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+VARIANTS = ("floating_wrist", "ur10e")
+CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario value that the builder cannot use (the message names the field)."""
+
+
+@dataclass
+class Scenario:
+    # "floating_wrist": the paper's training set-up, the wrist pose driven by 6 PD-driven base
+    # joints. "ur10e": the hand on a UR10e whose joints follow the wrist through differential IK.
+    variant: str = "floating_wrist"
+    time_step: float = 1e-3
+    contact_model: str = "point"
+    discrete_contact_approximation: str = "sap"
+    # The policy (and the wrist trajectory's ticks) run at this period.
+    policy_dt: float = 0.025
+    # Finger PD gains (all 18 actuated joints).
+    finger_kp: float = 4.0
+    finger_kd: float = 0.08
+    # Floating-wrist PD gains: translation (N/m, N s/m) and rotation (N m/rad, N m s/rad).
+    wrist_kp_translation: float = 2.0e4
+    wrist_kd_translation: float = 4.0e2
+    wrist_kp_rotation: float = 3.0e2
+    wrist_kd_rotation: float = 8.0
+    # UR10e base pose in the world [x, y, z, roll, pitch, yaw] and differential-IK period.
+    arm_base_pose: list[float] = field(default_factory=lambda: [0.0, -0.75, 0.0, 0.0, 0.0, 0.0])
+    diff_ik_period: float = 0.005
+    # Friction of hand and objects (the table's is in its SDF).
+    friction: float = 0.8
+
+    def validate(self) -> "Scenario":
+        if self.variant not in VARIANTS:
+            raise ScenarioError(f"scenario field 'variant' is {self.variant!r}; expected one of {VARIANTS}")
+        if self.contact_model not in CONTACT_MODELS:
+            raise ScenarioError(f"scenario field 'contact_model' is {self.contact_model!r}; "
+                                f"expected one of {CONTACT_MODELS}")
+        if self.discrete_contact_approximation != "sap":
+            raise ScenarioError("scenario field 'discrete_contact_approximation' must be 'sap': the coupler "
+                                "constraints of the under-actuated joints need SAP")
+        if not 0 < self.time_step <= 0.01:
+            raise ScenarioError(f"scenario field 'time_step' is {self.time_step}; expected (0, 0.01] s")
+        ratio = self.policy_dt / self.time_step
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ScenarioError(f"scenario field 'policy_dt' ({self.policy_dt}) must be a multiple of "
+                                f"time_step ({self.time_step})")
+        if len(self.arm_base_pose) != 6:
+            raise ScenarioError("scenario field 'arm_base_pose' must have 6 numbers [x, y, z, roll, pitch, yaw]")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not v == v:  # NaN
+                raise ScenarioError(f"scenario field '{f.name}' is NaN")
+        return self
+
+
+def load_scenario(path: str | Path | None = None, **overrides) -> Scenario:
+    """Load a scenario YAML file (or the defaults when ``path`` is None) and apply overrides."""
+    if path is None:
+        scenario = Scenario()
+    else:
+        path = Path(path)
+        if not path.is_file() and (SCENARIO_DIR / path).is_file():
+            path = SCENARIO_DIR / path
+        if not path.is_file():
+            raise ScenarioError(f"{path}: no such scenario file")
+        try:
+            scenario = yaml_load_typed(schema=Scenario, filename=str(path))
+        except Exception as e:  # noqa: BLE001 - yaml or schema errors
+            raise ScenarioError(f"{path}: cannot load scenario ({e})") from e
+    scenario = dataclasses.replace(scenario, **overrides)
+    return scenario.validate()
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    return yaml_dump_typed(scenario)

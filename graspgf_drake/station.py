@@ -1,0 +1,318 @@
+"""Builds the grasping station: the ShadowHand plant (floating wrist or UR10e), table and object.
+
+Like manipulation's ``MakeHardwareStation``, one builder reads a :class:`~graspgf_drake.scenario.Scenario`
+and returns a Diagram whose port names are the same for every variant, so the controllers and the
+LCM hardware interface plug into either:
+
+inputs
+    ``finger_targets`` (18)      desired actuated finger joints, radians, ACTUATED_JOINTS order.
+    ``wrist_pose_desired`` (7)   desired rh_wrist pose in the world [x, y, z, qw, qx, qy, qz].
+outputs
+    ``finger_state`` (44)        22 finger joint positions (FINGER_JOINTS order), then 22 velocities.
+    ``wrist_pose_measured`` (7)  rh_wrist pose in the world.
+    ``object_pose`` (7)          the object's pose in the world (zeros and qw = 1 with no object).
+    ``contact_results``, ``query_object``, ``body_poses``, ``plant_state``.
+
+The floating wrist is 3 prismatic + 3 revolute joints (z-y-x Euler angles) with PD actuators. A
+z-y-x chain is singular when its last frame's x axis is vertical, so the chain's last frame is
+rotated such that this axis is the hand direction (palm normal + finger direction)/sqrt(2): it is
+vertical only when the fingers point 45 degrees up with the palm down (or the mirror), which no
+table-top approach uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import Value
+from pydrake.geometry import Meshcat, SceneGraph
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import (BodyIndex, ModelInstanceIndex, PdControllerGains, PrismaticJoint, RevoluteJoint,
+                                    SpatialInertia, UnitInertia)
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain
+
+from graspgf_drake import hand_description as hd
+from graspgf_drake.model_writer import SHADOW_HAND_SDF, TABLE_SDF
+from graspgf_drake.scenario import Scenario
+
+# Last frame of the floating chain, in rh_wrist axes: x = (y + z)/sqrt(2), y = x_wrist.
+_R_WRIST_F = RotationMatrix(np.array([[0.0, 1.0, 0.0],
+                                      [1 / np.sqrt(2), 0.0, 1 / np.sqrt(2)],
+                                      [1 / np.sqrt(2), 0.0, -1 / np.sqrt(2)]]))
+FLOATING_JOINTS = ("wrist_x", "wrist_y", "wrist_z", "wrist_yaw", "wrist_pitch", "wrist_roll")
+
+
+def pose_to_vector(X: RigidTransform) -> np.ndarray:
+    q = X.rotation().ToQuaternion()
+    return np.concatenate([X.translation(), [q.w(), q.x(), q.y(), q.z()]])
+
+
+def vector_to_pose(v: np.ndarray) -> RigidTransform:
+    v = np.asarray(v, dtype=float)
+    if v.shape != (7,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"a pose must be 7 finite numbers [x, y, z, qw, qx, qy, qz], got {v!r}")
+    n = np.linalg.norm(v[3:])
+    if n < 1e-9:
+        raise ValueError(f"pose quaternion has zero norm: {v[3:]}")
+    return RigidTransform(Quaternion(v[3:] / n), v[:3])
+
+
+def add_shadow_hand(plant: MultibodyPlant, scenario: Scenario) -> ModelInstanceIndex:
+    """Load the hand, couple each J1 to its J2 (SAP coupler) and set the finger PD gains."""
+    hand = Parser(plant).AddModels(str(SHADOW_HAND_SDF))[0]
+    for j1, j2 in hd.COUPLED_PAIRS:
+        plant.AddCouplerConstraint(joint0=plant.GetJointByName(j1, hand), joint1=plant.GetJointByName(j2, hand),
+                                   gear_ratio=1.0, offset=0.0)
+    for name in hd.ACTUATED_JOINTS:
+        if not plant.HasJointActuatorNamed(name, hand):
+            raise RuntimeError(f"joint {name} has no actuator in {SHADOW_HAND_SDF}")
+        plant.GetJointActuatorByName(name, hand).set_controller_gains(PdControllerGains(p=scenario.finger_kp, d=scenario.finger_kd))
+    return hand
+
+
+def add_floating_wrist(plant: MultibodyPlant, hand: ModelInstanceIndex, scenario: Scenario) -> ModelInstanceIndex:
+    """Six PD-driven single-dof joints from the world to rh_wrist (x, y, z, yaw, pitch, roll)."""
+    inst = plant.AddModelInstance("floating_wrist")
+    tiny = SpatialInertia(1e-3, np.zeros(3), UnitInertia(1e-4, 1e-4, 1e-4))
+    parent = plant.world_body()
+    axes = [np.eye(3)[0], np.eye(3)[1], np.eye(3)[2], np.eye(3)[2], np.eye(3)[1], np.eye(3)[0]]
+    for k, (name, axis) in enumerate(zip(FLOATING_JOINTS, axes)):
+        body = plant.AddRigidBody(name + "_link", inst, tiny)
+        cls = PrismaticJoint if k < 3 else RevoluteJoint
+        joint = plant.AddJoint(cls(name, parent.body_frame(), body.body_frame(), axis))
+        actuator = plant.AddJointActuator(name + "_actuator", joint)
+        kp, kd = ((scenario.wrist_kp_translation, scenario.wrist_kd_translation) if k < 3
+                  else (scenario.wrist_kp_rotation, scenario.wrist_kd_rotation))
+        actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
+        parent = body
+    plant.WeldFrames(parent.body_frame(), plant.GetFrameByName("rh_wrist", hand),
+                     RigidTransform(_R_WRIST_F.inverse()))
+    return inst
+
+
+def wrist_pose_to_floating_q(pose: np.ndarray, q_near: np.ndarray | None = None) -> np.ndarray:
+    """The 6 floating joint positions that put rh_wrist at ``pose``; yaw/roll unwrapped near q_near."""
+    X = vector_to_pose(pose)
+    rpy = RollPitchYaw(X.rotation() @ _R_WRIST_F)
+    q = np.array([*X.translation(), rpy.yaw_angle(), rpy.pitch_angle(), rpy.roll_angle()])
+    if q_near is not None:
+        for i in (3, 5):
+            q[i] += 2 * np.pi * np.round((q_near[i] - q[i]) / (2 * np.pi))
+    return q
+
+
+class WristPoseToFloatingJoints(LeafSystem):
+    """Turns the desired wrist pose into the floating joints' desired state [q_d; v_d] (12).
+
+    Updated every plant step; v_d is the finite difference of successive q_d, so the PD tracks a
+    moving target without lag, and the Euler angles are unwrapped against the previous ones.
+    """
+
+    def __init__(self, period: float):
+        super().__init__()
+        self._period = period
+        self.DeclareVectorInputPort("wrist_pose_desired", 7)
+        # State: [q_d (6), v_d (6), initialised flag].
+        self._state = self.DeclareDiscreteState(13)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort("desired_state", 12, self._output, {self.discrete_state_ticket(self._state)})
+
+    def initialise(self, context, pose: np.ndarray) -> None:
+        q = wrist_pose_to_floating_q(pose)
+        context.SetDiscreteState(self._state, np.concatenate([q, np.zeros(6), [1.0]]))
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).get_value()
+        pose = self.get_input_port(0).Eval(context)
+        if x[12] < 0.5:
+            q = wrist_pose_to_floating_q(pose)
+            v = np.zeros(6)
+        else:
+            q = wrist_pose_to_floating_q(pose, x[:6])
+            v = (q - x[:6]) / self._period
+        discrete_state.set_value(self._state, np.concatenate([q, v, [1.0]]))
+
+    def _output(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[:12])
+
+
+class BodyPoseOutput(LeafSystem):
+    """Picks one body's pose out of the plant's body_poses output as a 7-vector."""
+
+    def __init__(self, body_index):
+        super().__init__()
+        self._index = body_index
+        self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
+        self.DeclareVectorOutputPort("pose", 7, self._calc)
+
+    def _calc(self, context, output):
+        X = self.get_input_port(0).Eval(context)[int(self._index)]
+        output.SetFromVector(pose_to_vector(X))
+
+
+class ConstantPose(LeafSystem):
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorOutputPort("pose", 7, lambda c, o: o.SetFromVector(np.array([0, 0, 0, 1, 0, 0, 0.0])))
+
+
+@dataclass
+class Station:
+    """The built Diagram and the handles the episode code needs."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    scenario: Scenario
+    hand: ModelInstanceIndex
+    object_instance: ModelInstanceIndex | None
+    wrist_instance: ModelInstanceIndex | None  # floating_wrist or the UR10e
+    wrist_command: LeafSystem  # WristPoseToFloatingJoints or the differential-IK tracker
+    finger_position_indices: np.ndarray  # FINGER_JOINTS -> plant positions
+    finger_velocity_indices: np.ndarray
+    actuated_position_indices: np.ndarray  # ACTUATED_JOINTS -> plant positions
+    object_body_index: int | None
+
+    def plant_context(self, root_context):
+        return self.plant.GetMyContextFromRoot(root_context)
+
+    def set_fingers(self, root_context, q_actuated: np.ndarray) -> None:
+        """Set the 22 finger positions from 18 actuated ones (J1 = J2), zero velocity."""
+        pc = self.plant_context(root_context)
+        q = self.plant.GetPositions(pc).copy()
+        q[self.finger_position_indices] = hd.coupled_full_q(q_actuated)
+        self.plant.SetPositions(pc, q)
+        v = self.plant.GetVelocities(pc).copy()
+        v[self.finger_velocity_indices] = 0.0
+        self.plant.SetVelocities(pc, v)
+
+    def set_wrist(self, root_context, pose: np.ndarray) -> None:
+        """Put the hand at ``pose`` (and its command there, so nothing jumps at t = 0)."""
+        pc = self.plant_context(root_context)
+        if self.scenario.variant == "floating_wrist":
+            q = wrist_pose_to_floating_q(pose)
+            self.plant.SetPositions(pc, self.wrist_instance, q)
+            self.plant.SetVelocities(pc, self.wrist_instance, np.zeros(6))
+            self.wrist_command.initialise(self.wrist_command.GetMyMutableContextFromRoot(root_context), pose)
+        else:
+            q_arm = self.wrist_command.solve_start(pose)
+            self.plant.SetPositions(pc, self.wrist_instance, q_arm)
+            self.plant.SetVelocities(pc, self.wrist_instance, np.zeros(6))
+            self.wrist_command.initialise(self.wrist_command.GetMyMutableContextFromRoot(root_context), q_arm)
+
+    def set_object(self, root_context, pose: np.ndarray) -> None:
+        if self.object_body_index is None:
+            raise RuntimeError("this station has no object")
+        pc = self.plant_context(root_context)
+        body = self.plant.get_body(BodyIndex(self.object_body_index))
+        self.plant.SetFreeBodyPose(pc, body, vector_to_pose(pose))
+        self.plant.SetFreeBodySpatialVelocity(pc, body, SpatialVelocity(np.zeros(6)))
+
+    def object_pose(self, root_context) -> np.ndarray:
+        pc = self.plant_context(root_context)
+        return pose_to_vector(self.plant.EvalBodyPoseInWorld(pc, self.plant.get_body(BodyIndex(self.object_body_index))))
+
+    def wrist_pose(self, root_context) -> np.ndarray:
+        pc = self.plant_context(root_context)
+        return pose_to_vector(self.plant.EvalBodyPoseInWorld(pc, self.plant.GetBodyByName("rh_wrist", self.hand)))
+
+    def finger_positions(self, root_context) -> np.ndarray:
+        """The 22 finger joint positions, FINGER_JOINTS order."""
+        return self.plant.GetPositions(self.plant_context(root_context))[self.finger_position_indices]
+
+
+def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
+                  builder: DiagramBuilder | None = None) -> Station:
+    """Build the station Diagram for ``scenario`` with optional ``obj`` (an ObjectAsset).
+
+    With ``builder`` given, the station's systems are added to it unexported (for callers composing
+    a larger Diagram); otherwise a standalone Diagram with the documented ports is returned.
+    """
+    scenario.validate()
+    b = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=scenario.time_step, contact_model=scenario.contact_model,
+                             discrete_contact_approximation=scenario.discrete_contact_approximation), b)
+    plant.set_name("plant")
+    parser = Parser(plant)
+    parser.AddModels(str(TABLE_SDF))  # static: welded to the world at the origin, top at z = 0
+    hand = add_shadow_hand(plant, scenario)
+    if scenario.variant == "floating_wrist":
+        wrist_instance = add_floating_wrist(plant, hand, scenario)
+    else:
+        from graspgf_drake.arm import ur10e_description as ur
+        x, y, z, r, p, yw = scenario.arm_base_pose
+        wrist_instance = ur.add_ur10e(plant, parser, RigidTransform(RollPitchYaw(r, p, yw), [x, y, z]))
+        plant.WeldFrames(plant.GetFrameByName(ur.HAND_MOUNT_FRAME, wrist_instance),
+                         plant.GetFrameByName("rh_wrist", hand))
+    object_instance = object_body_index = None
+    if obj is not None:
+        object_instance = parser.AddModels(str(obj.sdf_path))[0]
+        object_body_index = plant.GetBodyByName("object", object_instance).index()
+    plant.Finalize()
+
+    # Finger targets (18) -> hand desired state [q_d (18); v_d (18)] in actuator order.
+    n_act = plant.num_actuated_dofs(hand)
+    act_order = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(hand)]
+    gain = np.zeros((2 * n_act, len(hd.ACTUATED_JOINTS)))
+    for row, name in enumerate(act_order):
+        gain[row, hd.ACTUATED_JOINTS.index(name)] = 1.0
+    targets = b.AddNamedSystem("finger_targets_to_desired_state", MatrixGain(gain))
+    b.Connect(targets.get_output_port(), plant.get_desired_state_input_port(hand))
+
+    if scenario.variant == "floating_wrist":
+        wrist_command = b.AddNamedSystem("wrist_pose_to_floating_joints", WristPoseToFloatingJoints(scenario.time_step))
+        b.Connect(wrist_command.get_output_port(), plant.get_desired_state_input_port(wrist_instance))
+    else:
+        from graspgf_drake.arm import wrist_tracking
+        x, y, z, r, p, yw = scenario.arm_base_pose
+        wrist_command = b.AddNamedSystem("wrist_differential_ik", wrist_tracking.WristDifferentialIK(
+            RigidTransform(RollPitchYaw(r, p, yw), [x, y, z]), period=scenario.diff_ik_period))
+        b.Connect(wrist_command.get_output_port(), plant.get_desired_state_input_port(wrist_instance))
+        b.Connect(plant.get_state_output_port(wrist_instance), wrist_command.GetInputPort("arm_state"))
+
+    # Measured outputs.
+    finger_pos_idx = np.array([plant.GetJointByName(n, hand).position_start() for n in hd.FINGER_JOINTS])
+    finger_vel_idx = np.array([plant.GetJointByName(n, hand).velocity_start() for n in hd.FINGER_JOINTS])
+    nx = plant.num_multibody_states()
+    sel = np.zeros((2 * len(hd.FINGER_JOINTS), nx))
+    for i, (pi, vi) in enumerate(zip(finger_pos_idx, finger_vel_idx)):
+        sel[i, pi] = 1.0
+        sel[len(hd.FINGER_JOINTS) + i, plant.num_positions() + vi] = 1.0
+    finger_state = b.AddNamedSystem("finger_state_selector", MatrixGain(sel))
+    b.Connect(plant.get_state_output_port(), finger_state.get_input_port())
+    wrist_pose = b.AddNamedSystem("wrist_pose_output", BodyPoseOutput(plant.GetBodyByName("rh_wrist", hand).index()))
+    b.Connect(plant.get_body_poses_output_port(), wrist_pose.get_input_port())
+    if object_body_index is not None:
+        object_pose = b.AddNamedSystem("object_pose_output", BodyPoseOutput(object_body_index))
+        b.Connect(plant.get_body_poses_output_port(), object_pose.get_input_port())
+    else:
+        object_pose = b.AddNamedSystem("object_pose_output", ConstantPose())
+
+    if meshcat is not None:
+        from pydrake.visualization import AddDefaultVisualization
+        AddDefaultVisualization(b, meshcat=meshcat)
+
+    b.ExportInput(targets.get_input_port(), "finger_targets")
+    b.ExportInput(wrist_command.GetInputPort("wrist_pose_desired"), "wrist_pose_desired")
+    b.ExportOutput(finger_state.get_output_port(), "finger_state")
+    b.ExportOutput(wrist_pose.get_output_port(), "wrist_pose_measured")
+    b.ExportOutput(object_pose.get_output_port(), "object_pose")
+    b.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    b.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    b.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    b.ExportOutput(plant.get_state_output_port(), "plant_state")
+    diagram = b.Build()
+    diagram.set_name("grasp_station")
+    if builder is not None:
+        builder.AddNamedSystem("station", diagram)
+    act_pos_idx = np.array([plant.GetJointByName(n, hand).position_start() for n in hd.ACTUATED_JOINTS])
+    return Station(diagram, plant, scene_graph, scenario, hand, object_instance, wrist_instance, wrist_command,
+                   finger_pos_idx, finger_vel_idx, act_pos_idx, None if object_body_index is None
+                   else int(object_body_index))

@@ -1,0 +1,1 @@
+"""The human-assisting grasping task: observations, episodes, metrics and the gymnasium environment."""

@@ -1,0 +1,62 @@
+"""The one Diagram of the task: station + wrist trajectory source + finger target integrator (+ policy).
+
+    WristTrajectorySource --wrist_pose--> station.wrist_pose_desired
+    FingerTargetIntegrator --finger_targets--> station.finger_targets
+    policy (PolicySystem) --action--> FingerTargetIntegrator.action     (or the exported `action` port)
+
+With ``policy=None`` the integrator's ``action`` input is exported, which is how the gym
+environment drives it; with a policy the loop closes inside the Diagram (demo, verification).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pydrake.geometry import Meshcat
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from graspgf_drake.scenario import Scenario
+from graspgf_drake.station import Station, build_station
+from systems.finger_controller import FingerTargetIntegrator
+from systems.policy_system import FingerPolicy, PolicySystem
+from systems.wrist_trajectory_source import WristTrajectorySource
+
+
+@dataclass
+class GraspDiagram:
+    diagram: Diagram
+    station: Station
+    wrist_source: WristTrajectorySource
+    integrator: FingerTargetIntegrator
+    policy_system: PolicySystem | None
+
+
+def build_grasp_diagram(scenario: Scenario, obj=None, policy: FingerPolicy | None = None,
+                        meshcat: Meshcat | None = None) -> GraspDiagram:
+    b = DiagramBuilder()
+    station = build_station(scenario, obj, meshcat=meshcat)
+    b.AddNamedSystem("station", station.diagram)
+    source = b.AddNamedSystem("wrist_trajectory_source", WristTrajectorySource(policy_dt=scenario.policy_dt))
+    integrator = b.AddNamedSystem("finger_target_integrator", FingerTargetIntegrator(scenario.policy_dt))
+    sd = station.diagram
+    b.Connect(source.GetOutputPort("wrist_pose"), sd.GetInputPort("wrist_pose_desired"))
+    b.Connect(integrator.GetOutputPort("finger_targets"), sd.GetInputPort("finger_targets"))
+    policy_system = None
+    if policy is not None:
+        policy_system = b.AddNamedSystem("policy", PolicySystem(policy, scenario.policy_dt))
+        b.Connect(sd.GetOutputPort("finger_state"), policy_system.GetInputPort("finger_state"))
+        b.Connect(integrator.GetOutputPort("finger_targets"), policy_system.GetInputPort("finger_targets"))
+        b.Connect(source.GetOutputPort("wrist_pose"), policy_system.GetInputPort("wrist_pose"))
+        b.Connect(source.GetOutputPort("wrist_history"), policy_system.GetInputPort("wrist_history"))
+        b.Connect(policy_system.GetOutputPort("action"), integrator.GetInputPort("action"))
+    else:
+        b.ExportInput(integrator.GetInputPort("action"), "action")
+    for name in ("finger_state", "wrist_pose_measured", "object_pose", "contact_results", "query_object",
+                 "body_poses", "plant_state"):
+        b.ExportOutput(sd.GetOutputPort(name), name)
+    b.ExportOutput(source.GetOutputPort("wrist_pose"), "wrist_pose")
+    b.ExportOutput(source.GetOutputPort("wrist_history"), "wrist_history")
+    b.ExportOutput(integrator.GetOutputPort("finger_targets"), "finger_targets")
+    diagram = b.Build()
+    diagram.set_name("graspgf_task")
+    return GraspDiagram(diagram, station, source, integrator, policy_system)
