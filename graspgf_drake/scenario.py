@@ -3,9 +3,9 @@
 Modelled on drake's ``examples/hardware_sim`` and manipulation's ``MakeHardwareStation``: one
 dataclass says what to build (variant, plant settings, gains, where things are), YAML files in
 ``scenarios/`` pick values, and the builder in :mod:`graspgf_drake.station` reads nothing else.
+(No ``from __future__ import annotations`` here: drake's yaml loader needs real type objects.)
 """
 
-from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
@@ -70,7 +70,7 @@ class Scenario:
         return self
 
 
-def load_scenario(path: str | Path | None = None, **overrides) -> Scenario:
+def load_scenario(path: "str | Path | None" = None, **overrides) -> Scenario:
     """Load a scenario YAML file (or the defaults when ``path`` is None) and apply overrides."""
     if path is None:
         scenario = Scenario()
