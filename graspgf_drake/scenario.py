@@ -40,8 +40,10 @@ class Scenario:
     wrist_kd_translation: float = 4.0e2
     wrist_kp_rotation: float = 3.0e2
     wrist_kd_rotation: float = 8.0
-    # UR10e base pose in the world [x, y, z, roll, pitch, yaw] and differential-IK period.
-    arm_base_pose: list[float] = field(default_factory=lambda: [0.0, -0.75, 0.0, 0.0, 0.0, 0.0])
+    # UR10e base pose in the world [x, y, z, roll, pitch, yaw] and differential-IK period. The
+    # default (0.75 m behind the table centre, yawed 90 deg) keeps table-top wrist poses far from
+    # the shoulder and elbow singularities (graspgf_drake/arm/ur10e_description.DEFAULT_BASE_POSE).
+    arm_base_pose: list[float] = field(default_factory=lambda: [0.0, -0.75, 0.0, 0.0, 0.0, 1.5707963267948966])
     diff_ik_period: float = 0.005
     # Friction of hand and objects (the table's is in its SDF).
     friction: float = 0.8

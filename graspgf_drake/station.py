@@ -35,7 +35,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.multibody.tree import (BodyIndex, ModelInstanceIndex, PdControllerGains, PrismaticJoint, RevoluteJoint,
                                     SpatialInertia, UnitInertia)
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.model_writer import SHADOW_HAND_SDF, TABLE_SDF
@@ -61,6 +61,11 @@ def vector_to_pose(v: np.ndarray) -> RigidTransform:
     if n < 1e-9:
         raise ValueError(f"pose quaternion has zero norm: {v[3:]}")
     return RigidTransform(Quaternion(v[3:] / n), v[:3])
+
+
+def arm_base_transform(scenario: Scenario) -> RigidTransform:
+    x, y, z, r, p, yw = scenario.arm_base_pose
+    return RigidTransform(RollPitchYaw(r, p, yw), [x, y, z])
 
 
 def add_shadow_hand(plant: MultibodyPlant, scenario: Scenario) -> ModelInstanceIndex:
@@ -201,10 +206,12 @@ class Station:
             self.plant.SetVelocities(pc, self.wrist_instance, np.zeros(6))
             self.wrist_command.initialise(self.wrist_command.GetMyMutableContextFromRoot(root_context), pose)
         else:
-            q_arm = self.wrist_command.solve_start(pose)
+            from graspgf_drake.arm import kinematics, ur10e_description as ur
+            q_arm = kinematics.solve_wrist_ik(pose, arm_base_transform(self.scenario), q_seed=ur.HOME_POSITIONS)
             self.plant.SetPositions(pc, self.wrist_instance, q_arm)
             self.plant.SetVelocities(pc, self.wrist_instance, np.zeros(6))
-            self.wrist_command.initialise(self.wrist_command.GetMyMutableContextFromRoot(root_context), q_arm)
+            self.wrist_command.set_initial_positions(
+                self.wrist_command.GetMyMutableContextFromRoot(root_context), q_arm)
 
     def set_object(self, root_context, pose: np.ndarray) -> None:
         if self.object_body_index is None:
@@ -247,8 +254,7 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
         wrist_instance = add_floating_wrist(plant, hand, scenario)
     else:
         from graspgf_drake.arm import ur10e_description as ur
-        x, y, z, r, p, yw = scenario.arm_base_pose
-        wrist_instance = ur.add_ur10e(plant, parser, RigidTransform(RollPitchYaw(r, p, yw), [x, y, z]))
+        wrist_instance = ur.add_ur10e(plant, parser, arm_base_transform(scenario))
         plant.WeldFrames(plant.GetFrameByName(ur.HAND_MOUNT_FRAME, wrist_instance),
                          plant.GetFrameByName("rh_wrist", hand))
     object_instance = object_body_index = None
@@ -271,11 +277,12 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
         b.Connect(wrist_command.get_output_port(), plant.get_desired_state_input_port(wrist_instance))
     else:
         from graspgf_drake.arm import wrist_tracking
-        x, y, z, r, p, yw = scenario.arm_base_pose
         wrist_command = b.AddNamedSystem("wrist_differential_ik", wrist_tracking.WristDifferentialIK(
-            RigidTransform(RollPitchYaw(r, p, yw), [x, y, z]), period=scenario.diff_ik_period))
-        b.Connect(wrist_command.get_output_port(), plant.get_desired_state_input_port(wrist_instance))
-        b.Connect(plant.get_state_output_port(wrist_instance), wrist_command.GetInputPort("arm_state"))
+            arm_base_transform(scenario), period=scenario.diff_ik_period))
+        b.Connect(wrist_command.GetOutputPort("arm_desired_state"), plant.get_desired_state_input_port(wrist_instance))
+        demux = b.AddNamedSystem("arm_state_demux", Demultiplexer([6, 6]))
+        b.Connect(plant.get_state_output_port(wrist_instance), demux.get_input_port())
+        b.Connect(demux.get_output_port(0), wrist_command.GetInputPort("arm_position_measured"))
 
     # Measured outputs.
     finger_pos_idx = np.array([plant.GetJointByName(n, hand).position_start() for n in hd.FINGER_JOINTS])

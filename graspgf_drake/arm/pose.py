@@ -1,0 +1,36 @@
+"""Conversions between the project's 7-vector poses ``[x, y, z, qw, qx, qy, qz]`` and Drake transforms.
+
+The arm API accepts either form so callers can pass trajectory rows straight in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RotationMatrix
+
+
+def as_rigid_transform(pose) -> RigidTransform:
+    """A RigidTransform from a RigidTransform or a 7-vector pose (the quaternion is normalised)."""
+    if isinstance(pose, RigidTransform):
+        return pose
+    p = np.asarray(pose, dtype=float)
+    if p.shape != (7,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"a pose must be a RigidTransform or 7 finite numbers [x,y,z,qw,qx,qy,qz], got {pose!r}")
+    n = np.linalg.norm(p[3:])
+    if n < 1e-6:
+        raise ValueError(f"pose {pose!r} has a zero quaternion")
+    return RigidTransform(Quaternion(p[3:] / n), p[:3])
+
+
+def pose_from_rigid_transform(X: RigidTransform) -> np.ndarray:
+    """The 7-vector pose of ``X`` (quaternion with qw >= 0)."""
+    q = X.rotation().ToQuaternion().wxyz()
+    if q[0] < 0:
+        q = -q
+    return np.concatenate([X.translation(), q])
+
+
+def rotation_angle(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
+    """Angle (rad) of the rotation taking orientation ``R_a`` to ``R_b``."""
+    return float(R_a.InvertAndCompose(R_b).ToAngleAxis().angle())
