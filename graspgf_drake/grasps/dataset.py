@@ -53,14 +53,17 @@ class GraspDataset:
     clouds: np.ndarray
 
     def __post_init__(self) -> None:
-        self.joints = np.asarray(self.joints, dtype=np.float64).reshape(-1, N_JOINTS) if np.size(self.joints) == 0 \
-            else np.asarray(self.joints, dtype=np.float64)
-        self.wrist_pos = np.asarray(self.wrist_pos, dtype=np.float64).reshape(-1, 3)
-        self.wrist_quat = np.asarray(self.wrist_quat, dtype=np.float64).reshape(-1, 4)
-        self.object_index = np.asarray(self.object_index, dtype=np.int64).reshape(-1)
-        self.object_names = np.asarray(self.object_names, dtype=str).reshape(-1)
-        self.object_pose = np.asarray(self.object_pose, dtype=np.float64).reshape(-1, 7)
-        self.clouds = np.asarray(self.clouds, dtype=np.float32).reshape(-1, CLOUD_POINTS, 3)
+        def arr(value, dtype, empty_shape):
+            a = np.asarray(value, dtype=dtype)
+            return a.reshape(empty_shape) if a.size == 0 else a
+
+        self.joints = arr(self.joints, np.float64, (0, N_JOINTS))
+        self.wrist_pos = arr(self.wrist_pos, np.float64, (0, 3))
+        self.wrist_quat = arr(self.wrist_quat, np.float64, (0, 4))
+        self.object_index = arr(self.object_index, np.int64, (0,))
+        self.object_names = arr(self.object_names, str, (0,))
+        self.object_pose = arr(self.object_pose, np.float64, (0, 7))
+        self.clouds = arr(self.clouds, np.float32, (0, CLOUD_POINTS, 3))
         validate(self)
 
     def __len__(self) -> int:

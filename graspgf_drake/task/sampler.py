@@ -44,11 +44,10 @@ class HandFK:
 
     def fingertips(self, wrist_pose: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """(5, 3) fingertip points (distal link ends) in W."""
-        q = np.zeros(self.plant.num_positions())
+        q = self.plant.GetPositions(self.context).copy()
         q[self._idx] = hd.coupled_full_q(joints)
         X = vector_to_pose(wrist_pose)
-        # The floating rh_wrist's free-body positions precede the finger joints.
-        self.plant.SetPositions(self.context, q if self.plant.num_positions() == len(q) else q)
+        self.plant.SetPositions(self.context, q)
         self.plant.SetFreeBodyPose(self.context, self._wrist, X)
         pts = [self.plant.CalcPointsPositions(self.context, b.body_frame(), np.array([[0.0], [0.0], [L]]),
                                               self.plant.world_frame())[:, 0]
@@ -68,6 +67,7 @@ class EpisodeSampler:
     def __post_init__(self):
         self._fk = HandFK()
         self._history: dict[str, set] = {}
+        self._last: dict[str, int] = {}
         self._names = [n for n in self.objects if len(self.dataset.grasps_of(n))]
         if not self._names:
             raise ValueError("EpisodeSampler: none of the given objects has a grasp in the data set")
@@ -76,6 +76,10 @@ class EpisodeSampler:
     def object_names(self) -> list[str]:
         return list(self._names)
 
+    def reset_history(self) -> None:
+        self._history.clear()
+        self._last.clear()
+
     def pick_grasp(self, rng: np.random.Generator, name: str) -> int:
         idx = self.dataset.grasps_of(name)
         used = self._history.setdefault(name, set())
@@ -83,12 +87,12 @@ class EpisodeSampler:
         if not free:
             used.clear()
             free = [int(i) for i in idx]
-        last = getattr(self, "_last", {}).get(name)
+        last = self._last.get(name)
         if last is not None and len(free) > 1 and last in free:
             free.remove(last)
         g = int(rng.choice(free))
         used.add(g)
-        self._last = {**getattr(self, "_last", {}), name: g}
+        self._last[name] = g
         return g
 
     def sample(self, rng: np.random.Generator, name: str | None = None) -> tuple[str, int, EpisodeSpec]:

@@ -1,0 +1,225 @@
+"""Builds a grasp example split: optimise candidates per object, verify them in Drake, keep the diverse.
+
+    python -m graspgf_drake.grasps.synthesize --split train --objects 50 --out data/grasps/train.npz
+
+Per object: ``--candidates`` grasps are optimised in a batch (energy of
+:mod:`graspgf_drake.grasps.energy`), the lowest-energy ones are lift-tested twice in the Drake plant
+(:mod:`graspgf_drake.grasps.verify`), and of those that pass both up to ``--keep`` (5, as the paper)
+most diverse ones are kept (greedy farthest-point selection in joint + wrist pose space).
+
+Resumable: after each object the data set file is rewritten atomically together with a
+``<out>.progress.json`` listing the objects already processed (with zero grasps too), so killing
+the run at any moment loses at most the object in flight and never leaves a torn file; rerunning
+the same command continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from graspgf_drake.grasps import dataset as dsio
+
+DEFAULT_CACHE = Path(".cache/objects")
+
+
+@dataclass
+class SynthesisSettings:
+    candidates: int = 32
+    iterations: int = 300
+    verify_max: int = 12        # lift-test at most this many candidates per object
+    keep: int = 5
+    seed: int = 0
+
+
+def quat_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    d = np.abs(np.sum(q1 * q2, axis=-1)).clip(0, 1)
+    return 2 * np.arccos(d)
+
+
+def grasp_distance(a: dict, b: dict) -> float:
+    """Diversity metric: normalised joints L2 + wrist position / 5 cm + wrist rotation angle / 0.5 rad."""
+    from graspgf_drake import hand_description as hd
+    dj = np.linalg.norm(hd.normalise_joints(a["joints"]) - hd.normalise_joints(b["joints"]))
+    dp = np.linalg.norm(a["wrist_pos"] - b["wrist_pos"]) / 0.05
+    dr = float(quat_angle(a["wrist_quat"], b["wrist_quat"])) / 0.5
+    return float(dj + dp + dr)
+
+
+def most_diverse(grasps: list[dict], k: int) -> list[dict]:
+    """Greedy farthest-point selection starting from the lowest-energy grasp."""
+    if len(grasps) <= k:
+        return list(grasps)
+    chosen = [min(range(len(grasps)), key=lambda i: grasps[i]["energy"])]
+    while len(chosen) < k:
+        rest = [i for i in range(len(grasps)) if i not in chosen]
+        best = max(rest, key=lambda i: min(grasp_distance(grasps[i], grasps[j]) for j in chosen))
+        chosen.append(best)
+    return [grasps[i] for i in chosen]
+
+
+def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> dict:
+    """Optimise, verify and select the grasps of one object (runs in a worker process)."""
+    import torch
+
+    from graspgf_drake.grasps.optimizer import synthesize_grasps
+    from graspgf_drake.grasps.verify import GraspVerifier, object_rest_pose
+    from graspgf_drake.objects import ObjectLibrary
+    import trimesh
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    lib = ObjectLibrary(cache_dir=cache_dir)
+    obj = lib.get(name)
+    mesh = trimesh.load(obj.mesh_path, force="mesh", process=False)
+    # A per-object seed that does not depend on the process (str hash() is salted per process).
+    seed = settings.seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(name))
+    cands = synthesize_grasps(mesh, table_z=-obj.rest_height, n_candidates=settings.candidates,
+                              n_iters=settings.iterations, seed=seed)
+    t_opt = time.perf_counter() - t0
+    order = np.argsort(cands.total_energy)
+    verifier = GraspVerifier(obj)
+    rng = np.random.default_rng(seed)
+    verified, tested = [], 0
+    for i in order[:settings.verify_max]:
+        ok, _ = verifier.verify(cands.joints[i], cands.wrist_pos[i], cands.wrist_quat[i], rng=rng)
+        tested += 1
+        if ok:
+            verified.append({"joints": cands.joints[i], "wrist_pos": cands.wrist_pos[i],
+                             "wrist_quat": cands.wrist_quat[i] / np.linalg.norm(cands.wrist_quat[i]),
+                             "energy": float(cands.total_energy[i])})
+    kept = most_diverse(verified, settings.keep)
+    return {"name": name, "kept": kept, "n_candidates": settings.candidates, "n_tested": tested,
+            "n_verified": len(verified), "t_optimise": t_opt, "t_total": time.perf_counter() - t0,
+            "object_pose": object_rest_pose(obj), "cloud": obj.cloud}
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class SplitWriter:
+    """The output data set + progress file; merges one object's result at a time, atomically."""
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        self.progress_path = self.out.with_name(self.out.name + ".progress.json")
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.ds = dsio.load(self.out) if self.out.exists() else dsio.GraspDataset.empty()
+        self.progress = json.loads(self.progress_path.read_text()) if self.progress_path.exists() else {"objects": {}}
+        # An object whose grasps reached the data file is done even if the progress write was lost.
+        for name in self.ds.object_names:
+            self.progress["objects"].setdefault(str(name), {"n_kept": int(len(self.ds.grasps_of(name)))})
+
+    def done(self, name: str) -> bool:
+        return name in self.progress["objects"]
+
+    def add(self, result: dict) -> None:
+        kept = result["kept"]
+        if kept:
+            part = dsio.GraspDataset(
+                joints=np.array([g["joints"] for g in kept]), wrist_pos=np.array([g["wrist_pos"] for g in kept]),
+                wrist_quat=np.array([g["wrist_quat"] for g in kept]), object_index=np.zeros(len(kept), np.int64),
+                object_names=np.array([result["name"]]), object_pose=result["object_pose"][None],
+                clouds=result["cloud"][None])
+            self.ds = self.ds.extend(part)
+            dsio.save(self.ds, self.out)
+        stats = {k: result[k] for k in ("n_candidates", "n_tested", "n_verified", "t_optimise", "t_total")}
+        self.progress["objects"][result["name"]] = {"n_kept": len(kept), **stats}
+        _atomic_write_text(self.progress_path, json.dumps(self.progress, indent=1))
+
+
+def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSettings, workers: int = 1,
+        quiet: bool = False) -> SplitWriter:
+    from tqdm import tqdm
+
+    writer = SplitWriter(out)
+    todo = [n for n in names if not writer.done(n)]
+    bar = tqdm(total=len(names), initial=len(names) - len(todo), desc=f"grasps -> {out.name}", unit="obj",
+               disable=quiet, file=sys.stderr)
+    bar.set_postfix(verified=len(writer.ds))
+    t0 = time.perf_counter()
+    if workers <= 1:
+        results = (process_object(n, str(cache_dir), settings) for n in todo)
+        pool = None
+    else:
+        import multiprocessing as mp
+        pool = mp.get_context("spawn").Pool(workers)
+        results = pool.imap_unordered(_worker, [(n, str(cache_dir), settings) for n in todo])
+    try:
+        for r in results:
+            writer.add(r)
+            bar.update(1)
+            bar.set_postfix(verified=len(writer.ds), last=f"{r['name']}:{len(r['kept'])}/{r['n_tested']}")
+    finally:
+        if pool is not None:
+            pool.terminate()
+        bar.close()
+    elapsed = time.perf_counter() - t0
+    if not quiet:
+        print(summary_text(writer, elapsed, workers), file=sys.stderr)
+    return writer
+
+
+def _worker(args):
+    return process_object(*args)
+
+
+def summary_text(writer: SplitWriter, elapsed: float, workers: int) -> str:
+    objs = writer.progress["objects"].values()
+    cand = sum(o.get("n_candidates", 0) for o in objs)
+    tested = sum(o.get("n_tested", 0) for o in objs)
+    verified = sum(o.get("n_verified", 0) for o in objs)
+    per_obj = np.bincount([o["n_kept"] for o in objs], minlength=6) if objs else np.zeros(6, int)
+    cpu_min = max(elapsed * workers / 60.0, 1e-9)
+    return (f"{len(writer.ds)} grasps over {int(np.sum(per_obj[1:]))} objects ({len(writer.progress['objects'])} "
+            f"processed) in {elapsed:.0f} s; candidates {cand}, lift-tested {tested}, verified {verified} "
+            f"(pass rate {verified / max(tested, 1):.1%}); {cand / max(elapsed / 60, 1e-9):.1f} candidates/min; "
+            f"{verified / cpu_min:.2f} verified/CPU-min this run; grasps per object histogram {per_obj.tolist()}")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--split", choices=("train", "seen_unseen", "unseen_category"), default="train")
+    ap.add_argument("--objects", type=int, default=None, help="first N objects of the split (default: all)")
+    ap.add_argument("--names", nargs="*", default=None, help="explicit object names instead of a split")
+    ap.add_argument("--quick", action="store_true", help="the quick set: a few easy objects, small budgets")
+    ap.add_argument("--out", type=Path, required=True, help="output .npz (resumed if it exists)")
+    ap.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE, help="object cache folder")
+    ap.add_argument("--candidates", type=int, default=SynthesisSettings.candidates)
+    ap.add_argument("--iterations", type=int, default=SynthesisSettings.iterations)
+    ap.add_argument("--verify-max", type=int, default=SynthesisSettings.verify_max)
+    ap.add_argument("--keep", type=int, default=SynthesisSettings.keep)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=1, help="processes (each builds its own Drake Diagrams)")
+    args = ap.parse_args(argv)
+    from graspgf_drake.objects import ObjectLibrary, quick_object_names
+
+    lib = ObjectLibrary(cache_dir=args.cache_dir)
+    if args.quick:
+        names = quick_object_names()[:3]
+        settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, seed=args.seed)
+    else:
+        names = args.names or lib.names(args.split)
+        settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep, args.seed)
+    if args.objects is not None:
+        names = names[:args.objects]
+    run(names, args.out, args.cache_dir, settings, workers=args.workers)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,114 @@
+"""Run one simulated human-assisting grasp and print its outcome.
+
+    python -m systems.simulate                       # default object, scripted or GraspGF policy
+    python -m systems.simulate --object box_000 --seed 3 --html out/grasp.html
+    python -m systems.simulate --scenario scenarios/ur10e.yaml --meshcat
+
+The wrist follows a sampled human-like trajectory that ends at a verified grasp of the object
+(from ``--grasps``; generated for the object on first use if the file lacks it), the finger policy
+closes the hand, then the paper's lift test decides success. Policies: ``primitive`` (the GraspGF
+score network alone, a^p as the action, from ``--checkpoint``), ``scripted`` (straight-line close
+to the grasp's joints over the last k ticks: a privileged baseline), ``auto`` (primitive when a
+checkpoint exists, else scripted).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from graspgf_drake.grasps import dataset as dsio
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_GRASPS = REPO / "data" / "grasps" / "demo.npz"
+DEFAULT_CHECKPOINT = REPO / "checkpoints" / "graspgf_primitive.pt"
+DEFAULT_OBJECT = "cylinder_000"
+
+
+def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
+    """Load the grasp file, synthesising and verifying grasps of ``name`` first if it has none."""
+    ds = dsio.load(path) if path.exists() else None
+    if ds is None or len(ds.grasps_of(name)) == 0:
+        from graspgf_drake.grasps.synthesize import SynthesisSettings, run
+        print(f"no verified grasp of {name} in {path}: synthesising (about a minute)...", file=sys.stderr)
+        run([name], path, cache_dir, SynthesisSettings(candidates=24, iterations=250, verify_max=8, keep=3))
+        ds = dsio.load(path)
+        if len(ds.grasps_of(name)) == 0:
+            raise SystemExit(f"no candidate grasp of {name} passed the lift test; try another --object")
+    return ds
+
+
+def make_policy(kind: str, checkpoint: Path):
+    from graspgf_drake.task.scripted import CloseToJoints
+    if kind == "auto":
+        kind = "primitive" if checkpoint.exists() else "scripted"
+    if kind == "primitive":
+        from systems.graspgf_primitive import GraspGFPrimitivePolicy
+        return kind, GraspGFPrimitivePolicy.from_checkpoint(checkpoint)
+    return kind, CloseToJoints(close_steps=25)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] + "\n\n" + __doc__.split("\n\n", 1)[1],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
+    ap.add_argument("--object", default=DEFAULT_OBJECT, help=f"object name (default {DEFAULT_OBJECT})")
+    ap.add_argument("--seed", type=int, default=0, help="episode seed (trajectory, placement, grasp)")
+    ap.add_argument("--grasps", type=Path, default=DEFAULT_GRASPS, help="grasp data set .npz")
+    ap.add_argument("--policy", choices=("auto", "primitive", "scripted"), default="auto")
+    ap.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="GraspGF checkpoint")
+    ap.add_argument("--patterns", choices=("train", "test"), default="test", help="trajectory pattern split")
+    ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
+    ap.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
+    ap.add_argument("--html", type=Path, default=None, help="write a static HTML replay to this path")
+    args = ap.parse_args(argv)
+
+    from graspgf_drake.objects import ObjectLibrary
+    from graspgf_drake.scenario import load_scenario
+    from graspgf_drake.task.episode import GraspEpisode
+    from graspgf_drake.task.sampler import EpisodeSampler
+
+    scenario = load_scenario(args.scenario)
+    lib = ObjectLibrary(cache_dir=args.cache_dir)
+    obj = lib.get(args.object)
+    ds = ensure_grasps(args.grasps, args.object, args.cache_dir)
+    sampler = EpisodeSampler(ds, {args.object: obj}, pattern_split=args.patterns, mix=False, xy_range=0.1)
+    rng = np.random.default_rng(args.seed)
+    name, grasp, spec = sampler.sample(rng, args.object)
+    kind, policy = make_policy(args.policy, args.checkpoint)
+
+    meshcat = None
+    if args.meshcat or args.html:
+        from pydrake.geometry import Meshcat, MeshcatParams
+        meshcat = Meshcat(MeshcatParams(host="localhost"))
+        if args.meshcat:
+            print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    episode = GraspEpisode(scenario, obj, policy=policy, meshcat=meshcat)
+    if args.html:
+        meshcat.StartRecording()
+    t0 = time.perf_counter()
+    episode.reset(spec)
+    result = episode.run()
+    wall = time.perf_counter() - t0
+    if args.html:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        args.html.parent.mkdir(parents=True, exist_ok=True)
+        args.html.write_text(meshcat.StaticHtml())
+        print(f"replay written to {args.html}", file=sys.stderr)
+
+    print(f"object {name} ({lib.split_of(name)}), grasp #{grasp}, variant {scenario.variant}, policy {kind}")
+    print(f"success: {result.success}  (object lifted {100 * result.lift_height:.1f} cm, "
+          f"hand-object distance changed {100 * result.distance_change:.1f} cm)")
+    print(f"posture: {result.posture:.3f} rad   stability: translation {result.translation_cm:.2f} cm, "
+          f"rotation {result.rotation:.4f}")
+    print(f"wall time {wall:.2f} s for {episode.context.get_time():.2f} s simulated")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

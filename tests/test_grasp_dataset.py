@@ -1,0 +1,109 @@
+"""The grasp data set file: round trip, validation naming the bad field, atomic writes, resume."""
+
+import json
+
+import numpy as np
+import pytest
+
+from graspgf_drake import hand_description as hd
+from graspgf_drake.grasps import dataset as dsio
+from graspgf_drake.grasps.synthesize import SplitWriter, most_diverse
+
+
+def _ds(n=4, m=2, seed=0):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(n, 4))
+    return dsio.GraspDataset(
+        joints=rng.uniform(hd.ACTUATED_LOWER, hd.ACTUATED_UPPER, size=(n, 18)),
+        wrist_pos=rng.normal(size=(n, 3)) * 0.1, wrist_quat=q / np.linalg.norm(q, axis=1, keepdims=True),
+        object_index=np.arange(n) % m, object_names=np.array([f"obj_{k}" for k in range(m)]),
+        object_pose=np.tile([0, 0, 0.05, 1, 0, 0, 0.0], (m, 1)),
+        clouds=rng.normal(size=(m, 1024, 3)).astype(np.float32))
+
+
+def test_roundtrip(tmp_path):
+    ds = _ds()
+    p = dsio.save(ds, tmp_path / "g.npz")
+    back = dsio.load(p)
+    np.testing.assert_array_equal(back.joints, ds.joints)
+    np.testing.assert_array_equal(back.clouds, ds.clouds)
+    assert list(back.object_names) == ["obj_0", "obj_1"]
+    np.testing.assert_allclose(np.load(p)["joints_normalised"], hd.normalise_joints(ds.joints))
+    assert list(back.grasps_of("obj_1")) == [1, 3]
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("joints", np.zeros((4, 17)), "joints"),
+    ("wrist_quat", np.full((4, 4), np.nan), "wrist_quat"),
+    ("object_index", np.array([0, 1, 2, 0]), "object_index"),
+    ("clouds", np.zeros((2, 1000, 3), np.float32), "clouds"),
+])
+def test_bad_field_is_named(tmp_path, field, value, match):
+    ds = _ds()
+    p = dsio.save(ds, tmp_path / "g.npz")
+    z = dict(np.load(p))
+    z[field] = value
+    np.savez(p, **z)
+    with pytest.raises(dsio.DatasetError, match=match):
+        dsio.load(p)
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(dsio.DatasetError, match="no such"):
+        dsio.load(tmp_path / "missing.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(dsio.DatasetError, match="cannot read"):
+        dsio.load(junk)
+    p = dsio.save(_ds(), tmp_path / "g.npz")
+    z = dict(np.load(p))
+    z.pop("wrist_pos")
+    np.savez(p, **z)
+    with pytest.raises(dsio.DatasetError, match="missing field 'wrist_pos'"):
+        dsio.load(p)
+    with pytest.raises(dsio.DatasetError, match="joint limits"):
+        bad = _ds()
+        bad.joints[0, 0] = 3.0
+        dsio.validate(bad)
+
+
+def test_extend_merges_objects():
+    a, b = _ds(4, 2, 0), _ds(2, 1, 1)
+    c = a.extend(b)
+    assert len(c) == 6 and len(c.object_names) == 2
+    assert list(c.grasps_of("obj_0")) == [0, 2, 4, 5]
+
+
+def _result(name, k):
+    rng = np.random.default_rng(k)
+    kept = [{"joints": rng.uniform(hd.ACTUATED_LOWER, hd.ACTUATED_UPPER), "wrist_pos": rng.normal(size=3) * 0.1,
+             "wrist_quat": np.array([1.0, 0, 0, 0]), "energy": float(i)} for i in range(k)]
+    return {"name": name, "kept": kept, "n_candidates": 8, "n_tested": 4, "n_verified": k, "t_optimise": 1.0,
+            "t_total": 2.0, "object_pose": np.array([0, 0, 0.05, 1, 0, 0, 0.0]),
+            "cloud": np.zeros((1024, 3), np.float32)}
+
+
+def test_split_writer_resumes_and_loses_nothing(tmp_path):
+    out = tmp_path / "train.npz"
+    w = SplitWriter(out)
+    w.add(_result("a", 3))
+    w.add(_result("b", 0))
+    # A "killed" run: a fresh writer sees what was written, including the object with no grasp.
+    w2 = SplitWriter(out)
+    assert w2.done("a") and w2.done("b") and not w2.done("c")
+    assert len(w2.ds) == 3
+    w2.add(_result("c", 2))
+    assert len(dsio.load(out)) == 5
+    # Progress lost but data written (kill between the two writes): the object still counts as done.
+    (tmp_path / "train.npz.progress.json").write_text(json.dumps({"objects": {}}))
+    assert SplitWriter(out).done("c")
+    assert not list(tmp_path.glob("*.tmp*")), "temporary files left behind"
+
+
+def test_most_diverse_picks_spread():
+    base = {"joints": np.zeros(18), "wrist_quat": np.array([1.0, 0, 0, 0]), "energy": 0.0}
+    grasps = [dict(base, wrist_pos=np.array([x, 0, 0.0]), energy=float(i)) for i, x in
+              enumerate([0.0, 0.001, 0.002, 0.1, 0.2])]
+    chosen = most_diverse(grasps, 3)
+    xs = sorted(g["wrist_pos"][0] for g in chosen)
+    assert xs == [0.0, 0.1, 0.2]
