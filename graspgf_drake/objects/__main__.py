@@ -1,0 +1,61 @@
+"""CLI: list split members or pre-build the cache.
+
+    python -m graspgf_drake.objects --list train
+    python -m graspgf_drake.objects --build 20 --split train
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from graspgf_drake.objects.asset import MeshError
+from graspgf_drake.objects.library import SPLITS, ObjectLibrary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m graspgf_drake.objects", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"), help="where built objects live")
+    parser.add_argument("--seed", type=int, default=0, help="procedural parameters and split seed")
+    parser.add_argument("--instances", type=int, default=60, help="procedural instances per category")
+    parser.add_argument("--folder", type=Path, action="append", default=[], help="extra mesh folder (repeatable)")
+    parser.add_argument("--no-ycb", action="store_true", help="leave out the YCB meshes")
+    parser.add_argument("--list", metavar="SPLIT", choices=SPLITS + ("all",), help="print the names in SPLIT")
+    parser.add_argument("--build", metavar="N", type=int, help="build and cache the first N objects of --split")
+    parser.add_argument("--split", choices=SPLITS + ("all",), default="all", help="split used by --build")
+    args = parser.parse_args(argv)
+    if args.list is None and args.build is None:
+        parser.print_help()
+        return 0
+    lib = ObjectLibrary(args.cache_dir, seed=args.seed, instances_per_category=args.instances,
+                        include_ycb=not args.no_ycb, folders=args.folder)
+
+    def names(split: str) -> list[str]:
+        return lib.all_names() if split == "all" else lib.names(split)
+
+    if args.list is not None:
+        for name in names(args.list):
+            print(f"{name}\t{lib.category_of(name)}\t{lib.split_of(name)}")
+    if args.build is not None:
+        from tqdm import tqdm
+
+        failed = 0
+        for name in tqdm(names(args.split)[: args.build], desc="objects", file=sys.stderr):
+            start = time.perf_counter()
+            try:
+                asset = lib.get(name)
+            except MeshError as exc:
+                failed += 1
+                tqdm.write(f"FAILED {name}: {exc}")
+                continue
+            info = lib.build_info(name)
+            tqdm.write(f"{name}: {time.perf_counter() - start:.2f} s (built in {info['build_seconds']:.2f} s, "
+                       f"{info['collision']} x{info['n_collision_pieces']}, mass {asset.mass:.3f} kg)")
+        return 1 if failed else 0
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

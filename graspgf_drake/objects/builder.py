@@ -1,0 +1,177 @@
+"""Build one object into its cache folder `cache_dir/<name>/`, atomically.
+
+Everything is written into a fresh temporary folder next to the target and published with a
+single `os.rename`, so a killed process leaves either no entry or a complete one (never a corrupt
+one). `meta.json` holds a fingerprint of the inputs; a mismatch (other seed, density, file,
+build version) triggers a rebuild.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+import tempfile
+import time
+import zlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from graspgf_drake.objects.asset import ObjectAsset
+from graspgf_drake.objects.collision import CoacdOptions, convex_pieces, is_concave
+from graspgf_drake.objects.mesh_processing import load_mesh_file, process_mesh
+from graspgf_drake.objects.procedural import CONCAVE_CATEGORIES, make_procedural
+from graspgf_drake.objects.sampling import surface_cloud
+from graspgf_drake.objects.sdf_writer import object_sdf
+from graspgf_drake.objects.support import SUPPORT_RADIUS, support_sphere_centres
+
+log = logging.getLogger(__name__)
+
+BUILD_VERSION = 3
+CLOUD_POINTS = 1024
+DENSE_POINTS = 8192
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """What to build: a procedural instance (category + index + seed) or a mesh file."""
+
+    name: str
+    category: str
+    source: str  # "procedural" | "ycb" | "folder"
+    index: int = -1  # procedural instance index
+    path: Path | None = None  # mesh file for "ycb" / "folder"
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """Physical and sampling settings shared by every object of a library."""
+
+    seed: int = 0
+    density: float = 400.0
+    mass_range: tuple[float, float] = (0.03, 0.5)
+    coacd: CoacdOptions = field(default_factory=CoacdOptions)
+
+
+def fingerprint(spec: ObjectSpec, options: BuildOptions) -> str:
+    """Hash of everything the built files depend on."""
+    data = {"version": BUILD_VERSION, "spec": {k: str(v) for k, v in asdict(spec).items()},
+            "options": asdict(options), "cloud": [CLOUD_POINTS, DENSE_POINTS]}
+    if spec.path is not None and spec.path.is_file():
+        stat = spec.path.stat()
+        data["file"] = [stat.st_size, stat.st_mtime_ns]
+    return hashlib.sha1(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _source_mesh(spec: ObjectSpec, seed: int) -> tuple[trimesh.Trimesh, Path | str, dict]:
+    if spec.source == "procedural":
+        params, mesh = make_procedural(spec.category, spec.index, seed)
+        return mesh, f"<procedural {spec.name}>", params
+    if spec.path is None:
+        raise ValueError(f"object {spec.name!r} (source {spec.source!r}) has no mesh path")
+    return load_mesh_file(spec.path), spec.path, {}
+
+
+def _write_obj(mesh: trimesh.Trimesh, path: Path) -> None:
+    path.write_text(trimesh.exchange.obj.export_obj(mesh, include_normals=False, include_texture=False))
+
+
+def _build_into(folder: Path, spec: ObjectSpec, options: BuildOptions, print_: str) -> None:
+    start = time.perf_counter()
+    raw, origin, params = _source_mesh(spec, options.seed)
+    done = process_mesh(raw, origin, options.density, options.mass_range)
+    mesh = done.mesh
+    concave = spec.category in CONCAVE_CATEGORIES if spec.source == "procedural" else is_concave(mesh, done.watertight)
+    pieces, method, coacd_s = convex_pieces(mesh, concave, options.coacd)
+    _write_obj(mesh, folder / "visual.obj")
+    uris = []
+    for k, piece in enumerate(pieces):
+        uri = f"collision_{k:03d}.obj"
+        _write_obj(piece, folder / uri)
+        uris.append(uri)
+    supports = support_sphere_centres(mesh)
+    (folder / "object.sdf").write_text(
+        object_sdf(spec.name, done.mass, done.inertia, "visual.obj", uris, supports, SUPPORT_RADIUS))
+    cloud = surface_cloud(mesh, CLOUD_POINTS, DENSE_POINTS, seed=[options.seed, zlib.crc32(spec.name.encode())])
+    np.savez(folder / "asset.npz", mass=done.mass, com=np.zeros(3), inertia=done.inertia, cloud=cloud,
+             rest_height=-float(mesh.bounds[0, 2]), extents=np.asarray(mesh.extents, dtype=np.float64))
+    meta = {
+        "name": spec.name, "category": spec.category, "source": spec.source, "fingerprint": print_,
+        "source_path": str(spec.path) if spec.path else None, "params": params,
+        "watertight": done.watertight, "mass_from": done.mass_from, "density": done.density,
+        "scale": done.scale, "concave": bool(concave), "collision": method, "n_collision_pieces": len(pieces),
+        "n_support_spheres": len(supports),
+        "collision_seconds": round(coacd_s, 3), "build_seconds": round(time.perf_counter() - start, 3),
+        "notes": done.notes,
+    }
+    (folder / "meta.json").write_text(json.dumps(meta, indent=1))
+
+
+def read_meta(folder: Path) -> dict | None:
+    """The entry's meta.json, or None when absent or unreadable."""
+    try:
+        return json.loads((folder / "meta.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def load_asset(folder: Path) -> ObjectAsset:
+    """Read a published cache entry; raises OSError/KeyError/ValueError if it is incomplete."""
+    meta = read_meta(folder)
+    if meta is None:
+        raise ValueError(f"{folder}: missing or unreadable meta.json")
+    with np.load(folder / "asset.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    for required in ("object.sdf", "visual.obj"):
+        if not (folder / required).is_file():
+            raise FileNotFoundError(folder / required)
+    return ObjectAsset(
+        name=meta["name"], category=meta["category"], source=meta["source"],
+        mesh_path=folder / "visual.obj", sdf_path=folder / "object.sdf",
+        mass=float(arrays["mass"]), com=arrays["com"], inertia=arrays["inertia"],
+        cloud=arrays["cloud"].astype(np.float32), rest_height=float(arrays["rest_height"]),
+        extents=arrays["extents"],
+    )
+
+
+def _publish(tmp: Path, final: Path, print_: str) -> None:
+    try:
+        os.rename(tmp, final)
+        return
+    except OSError:
+        pass  # the target exists: another process built it, or it is stale
+    meta = read_meta(final)
+    if meta is not None and meta.get("fingerprint") == print_:
+        try:
+            load_asset(final)
+            return  # a concurrent build won and is complete; keep theirs
+        except (OSError, KeyError, ValueError):
+            pass  # same inputs but damaged: replace it
+    stale = final.with_name(f".stale.{final.name}.{os.getpid()}.{time.monotonic_ns()}")
+    os.rename(final, stale)
+    os.rename(tmp, final)
+    shutil.rmtree(stale, ignore_errors=True)
+
+
+def build_or_load(spec: ObjectSpec, options: BuildOptions, cache_dir: Path) -> ObjectAsset:
+    """The cached asset for `spec`, building (and publishing atomically) when absent or stale."""
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    final = cache_dir / spec.name
+    print_ = fingerprint(spec, options)
+    meta = read_meta(final)
+    if meta is not None and meta.get("fingerprint") == print_:
+        try:
+            return load_asset(final)
+        except (OSError, KeyError, ValueError) as exc:
+            log.warning("cache entry %s unreadable (%s); rebuilding", final, exc)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp.{spec.name}.", dir=cache_dir))
+    try:
+        _build_into(tmp, spec, options, print_)
+        _publish(tmp, final, print_)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return load_asset(final)
