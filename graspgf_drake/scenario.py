@@ -40,6 +40,8 @@ class Scenario:
     wrist_kd_translation: float = 4.0e2
     wrist_kp_rotation: float = 3.0e2
     wrist_kd_rotation: float = 8.0
+    # Period of the floating-wrist command (pose -> joint targets); a multiple of time_step.
+    wrist_command_period: float = 0.005
     # UR10e base pose in the world [x, y, z, roll, pitch, yaw] and differential-IK period. The
     # default (0.75 m behind the table centre, yawed 90 deg) keeps table-top wrist poses far from
     # the shoulder and elbow singularities (graspgf_drake/arm/ur10e_description.DEFAULT_BASE_POSE).

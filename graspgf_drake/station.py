@@ -115,8 +115,10 @@ def wrist_pose_to_floating_q(pose: np.ndarray, q_near: np.ndarray | None = None)
 class WristPoseToFloatingJoints(LeafSystem):
     """Turns the desired wrist pose into the floating joints' desired state [q_d; v_d] (12).
 
-    Updated every plant step; v_d is the finite difference of successive q_d, so the PD tracks a
-    moving target without lag, and the Euler angles are unwrapped against the previous ones.
+    Updated every ``period`` (5 ms by default; the trajectory is piecewise linear between 25 ms
+    ticks, so finer updates add Python calls, not accuracy); v_d is the finite difference of
+    successive q_d, so the PD tracks a moving target without lag, and the Euler angles are
+    unwrapped against the previous ones.
     """
 
     def __init__(self, period: float):
@@ -273,7 +275,7 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
     b.Connect(targets.get_output_port(), plant.get_desired_state_input_port(hand))
 
     if scenario.variant == "floating_wrist":
-        wrist_command = b.AddNamedSystem("wrist_pose_to_floating_joints", WristPoseToFloatingJoints(scenario.time_step))
+        wrist_command = b.AddNamedSystem("wrist_pose_to_floating_joints", WristPoseToFloatingJoints(scenario.wrist_command_period))
         b.Connect(wrist_command.get_output_port(), plant.get_desired_state_input_port(wrist_instance))
     else:
         from graspgf_drake.arm import wrist_tracking
