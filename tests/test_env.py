@@ -1,0 +1,110 @@
+"""The gymnasium task environment: API conformance, seeding, bad actions, vectorised workers."""
+
+import numpy as np
+import pytest
+
+from graspgf_drake import hand_description as hd
+from graspgf_drake.grasps import dataset as dsio
+from graspgf_drake.objects import ObjectLibrary
+from graspgf_drake.task.env import GraspEnv, make_env_fn
+from graspgf_drake.task.scripted import power_grasp_posture
+from systems.finger_controller import ActionError
+
+OBJ = "cylinder_000"
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    return ObjectLibrary(cache_dir=tmp_path_factory.mktemp("objects"))
+
+
+@pytest.fixture(scope="module")
+def grasp_file(lib, tmp_path_factory):
+    """A hand-made (unverified) grasp set: two side grasps of the cylinder. Enough to drive the env."""
+    obj = lib.get(OBJ)
+    q = np.array([0.5, 0.5, -0.5, 0.5])
+    ds = dsio.GraspDataset(
+        joints=np.stack([power_grasp_posture(), power_grasp_posture(0.8)]),
+        wrist_pos=np.array([[-0.085, -0.055, 0.0], [-0.085, -0.055, 0.02]]), wrist_quat=np.stack([q, q]),
+        object_index=np.zeros(2, np.int64), object_names=np.array([OBJ]),
+        object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]), clouds=obj.cloud[None])
+    return dsio.save(ds, tmp_path_factory.mktemp("grasps") / "g.npz")
+
+
+@pytest.fixture(scope="module")
+def env(lib, grasp_file):
+    return GraspEnv(dsio.load(grasp_file), {OBJ: lib.get(OBJ)})
+
+
+def test_check_env(env):
+    from stable_baselines3.common.env_checker import check_env
+    check_env(env, warn=True, skip_render_check=True)
+
+
+def _rollout(env, seed, steps=8):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(1)
+    out = [obs["joints"].copy()]
+    for _ in range(steps):
+        obs, *_ = env.step(rng.uniform(-1, 1, 18).astype(np.float32))
+        out.append(obs["joints"].copy())
+    return np.array(out), obs["wrist_history"].copy(), info
+
+
+def test_reset_with_seed_is_reproducible(env):
+    a, ha, ia = _rollout(env, 7)
+    b, hb, ib = _rollout(env, 7)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ha, hb)
+    assert ia["grasp_index"] == ib["grasp_index"]
+    c, hc, _ = _rollout(env, 8)
+    assert not np.array_equal(hc, ha)
+
+
+def test_observation_layout(env):
+    obs, info = env.reset(seed=0)
+    assert obs["cloud"].shape == (1024, 3) and obs["wrist_history"].shape == (5, 7)
+    assert np.all(np.abs(obs["joints"]) <= 1) and obs["progress"][0] == 0.0
+    # The episode's last wrist pose is the grasp (moved with the object): graspable by construction.
+    assert info["object"] == OBJ
+
+
+def test_full_episode_terminates_with_metrics(env):
+    env.reset(seed=3)
+    for k in range(50):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(18, np.float32))
+        assert terminated == (k == 49) and not truncated
+    assert "success" in info and "translation_cm" in info and np.isfinite(info["posture"])
+    assert reward == pytest.approx(float(info["success"]) + 0.5 * max(info["lift_height"], 0.0))
+
+
+def test_bad_actions_raise_and_do_not_change_state(env):
+    env.reset(seed=0)
+    env.step(np.full(18, 0.5, np.float32))
+    before = env.episode.observation()
+    with pytest.raises(ActionError, match="shape"):
+        env.step(np.zeros(17))
+    bad = np.zeros(18)
+    bad[3] = np.nan
+    with pytest.raises(ActionError, match="NaN"):
+        env.step(bad)
+    after = env.episode.observation()
+    np.testing.assert_array_equal(before.targets, after.targets)
+    assert env.episode.ticks == 1
+
+
+def test_vectorised_workers_are_deterministic(lib, grasp_file):
+    from gymnasium.vector import AsyncVectorEnv
+    fns = [make_env_fn(str(grasp_file), [OBJ], str(lib.cache_dir), seed=100 + i) for i in range(2)]
+    venv = AsyncVectorEnv(fns, context="spawn")
+    try:
+        o1, _ = venv.reset(seed=[5, 6])
+        for _ in range(3):
+            o1, *_ = venv.step(np.zeros((2, 18), np.float32))
+        o2, _ = venv.reset(seed=[5, 6])
+        for _ in range(3):
+            o2, *_ = venv.step(np.zeros((2, 18), np.float32))
+        np.testing.assert_array_equal(o1["wrist_history"], o2["wrist_history"])
+        assert not np.array_equal(o1["wrist_history"][0], o1["wrist_history"][1])
+    finally:
+        venv.close()
