@@ -1,0 +1,1 @@
+"""Grasp synthesis for the ShadowHand: torch kinematics, grasp energy, annealed optimisation."""

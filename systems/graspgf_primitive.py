@@ -1,0 +1,54 @@
+"""The GraspGF primitive as a finger policy and as a Drake system.
+
+``GraspGFPrimitivePolicy`` turns the score network into the paper's primitive action
+a^p = s(J | o, b, t = 0.005), denormalised to joint space and normalised by its max-abs
+(:func:`graspgf_drake.score.primitive.score_to_action`), used directly as the action ("Ours w/o
+RL"); the residual policy will take a^p as an input instead. ``GraspGFPrimitive`` is that policy
+behind :class:`~systems.policy_system.PolicySystem`'s ports, so it is evaluated once per 25 ms tick
+(the finger target integrator pulls it at its tick update), never at every plant step.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from graspgf_drake.score.checkpoint import load_score_model
+from graspgf_drake.score.primitive import PRIMITIVE_T, PrimitivePolicy
+from graspgf_drake.task.observation import Observation
+from systems.policy_system import PolicySystem
+
+
+class GraspGFPrimitivePolicy:
+    def __init__(self, model, t: float = PRIMITIVE_T, jit: bool = True):
+        self.model = model
+        self.primitive = PrimitivePolicy(model, t=t, jit=jit)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", **kwargs) -> "GraspGFPrimitivePolicy":
+        model, _ = load_score_model(path, device=device)
+        return cls(model, **kwargs)
+
+    def reset(self, info: dict) -> None:
+        pass
+
+    def primitive_action(self, obs: Observation) -> np.ndarray:
+        """a^p (18,) in [-1, 1] for the observation (cloud and wrist pose in the world frame)."""
+        a = self.primitive(obs.joints, obs.cloud, obs.wrist_pose[:3], obs.wrist_pose[3:])
+        return np.asarray(a, dtype=float).reshape(-1)
+
+    def __call__(self, obs: Observation) -> np.ndarray:
+        return self.primitive_action(obs)
+
+    def batch(self, joints: np.ndarray, clouds: np.ndarray, wrist_poses: np.ndarray) -> np.ndarray:
+        """Batched a^p for vectorised rollouts: joints (B,18), clouds (B,N,3), wrist poses (B,7)."""
+        a = self.primitive(joints, clouds, wrist_poses[:, :3], wrist_poses[:, 3:])
+        return np.asarray(a, dtype=float)
+
+
+class GraspGFPrimitive(PolicySystem):
+    """Inputs finger_state, finger_targets, wrist_pose, wrist_history; cloud parameter; output action = a^p."""
+
+    def __init__(self, policy: GraspGFPrimitivePolicy, policy_dt: float = 0.025):
+        super().__init__(policy, policy_dt)
