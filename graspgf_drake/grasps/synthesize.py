@@ -35,8 +35,9 @@ DEFAULT_CACHE = Path(".cache/objects")
 class SynthesisSettings:
     candidates: int = 32
     iterations: int = 300
-    verify_max: int = 12        # lift-test at most this many candidates per object
+    verify_max: int = 15        # lift-test at most this many candidates per object
     keep: int = 5
+    enough: int = 8             # stop lift-testing an object once this many passed
     seed: int = 0
 
 
@@ -85,17 +86,19 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
     cands = synthesize_grasps(mesh, table_z=-obj.rest_height, n_candidates=settings.candidates,
                               n_iters=settings.iterations, seed=seed)
     t_opt = time.perf_counter() - t0
-    order = np.argsort(cands.total_energy)
+    order = np.argsort(cands.energies["total"])
     verifier = GraspVerifier(obj)
     rng = np.random.default_rng(seed)
     verified, tested = [], 0
     for i in order[:settings.verify_max]:
+        if len(verified) >= settings.enough:
+            break
         ok, _ = verifier.verify(cands.joints[i], cands.wrist_pos[i], cands.wrist_quat[i], rng=rng)
         tested += 1
         if ok:
             verified.append({"joints": cands.joints[i], "wrist_pos": cands.wrist_pos[i],
                              "wrist_quat": cands.wrist_quat[i] / np.linalg.norm(cands.wrist_quat[i]),
-                             "energy": float(cands.total_energy[i])})
+                             "energy": float(cands.energies["total"][i])})
     kept = most_diverse(verified, settings.keep)
     return {"name": name, "kept": kept, "n_candidates": settings.candidates, "n_tested": tested,
             "n_verified": len(verified), "t_optimise": t_opt, "t_total": time.perf_counter() - t0,
@@ -196,6 +199,7 @@ def main(argv=None) -> None:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--split", choices=("train", "seen_unseen", "unseen_category"), default="train")
     ap.add_argument("--objects", type=int, default=None, help="first N objects of the split (default: all)")
+    ap.add_argument("--start", type=int, default=0, help="skip the first START objects of the split")
     ap.add_argument("--names", nargs="*", default=None, help="explicit object names instead of a split")
     ap.add_argument("--quick", action="store_true", help="the quick set: a few easy objects, small budgets")
     ap.add_argument("--out", type=Path, required=True, help="output .npz (resumed if it exists)")
@@ -212,10 +216,12 @@ def main(argv=None) -> None:
     lib = ObjectLibrary(cache_dir=args.cache_dir)
     if args.quick:
         names = quick_object_names()[:3]
-        settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, seed=args.seed)
+        settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, seed=args.seed)
     else:
         names = args.names or lib.names(args.split)
-        settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep, args.seed)
+        settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep,
+                                     max(args.keep, 8), args.seed)
+    names = names[args.start:]
     if args.objects is not None:
         names = names[:args.objects]
     run(names, args.out, args.cache_dir, settings, workers=args.workers)
