@@ -74,7 +74,10 @@ def main(argv=None) -> int:
 
     scenario = load_scenario(args.scenario)
     lib = ObjectLibrary(cache_dir=args.cache_dir)
-    obj = lib.get(args.object)
+    try:
+        obj = lib.get(args.object)
+    except KeyError as e:
+        ap.error(str(e.args[0]))
     ds = ensure_grasps(args.grasps, args.object, args.cache_dir)
     sampler = EpisodeSampler(ds, {args.object: obj}, pattern_split=args.patterns, mix=False, xy_range=0.1)
     rng = np.random.default_rng(args.seed)
