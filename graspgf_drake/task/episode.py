@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.analysis import Simulator
 
 from graspgf_drake import hand_description as hd
@@ -92,6 +94,7 @@ class GraspEpisode:
         self.spec: EpisodeSpec | None = None
         self._ticks = 0
         self._action_port = None if policy is not None else self.diagram.GetInputPort("action")
+        self._filter_id = None
 
     # --- sub-contexts -------------------------------------------------------------------------
     def _ctx(self, system):
@@ -118,8 +121,26 @@ class GraspEpisode:
             self._action_port.FixValue(self.context, np.zeros(len(hd.ACTUATED_JOINTS)))
         self.simulator.Initialize()
         self._ticks = 0
+        self._filter_id = None  # the reset restored SceneGraph's filters to the model's
         self._object_start = self._object_pose()
         return self.observation()
+
+    def set_hand_object_collision(self, enabled: bool) -> None:
+        """Switch hand-object contact off (or back on) for this episode, e.g. during the approach."""
+        st = self.gd.station
+        if st.object_body_index is None:
+            return
+        sg = st.scene_graph
+        manager = sg.collision_filter_manager(sg.GetMyMutableContextFromRoot(self.context))
+        if not enabled and self._filter_id is None:
+            plant = st.plant
+            hand = plant.CollectRegisteredGeometries(
+                [plant.get_body(i) for i in plant.GetBodyIndices(st.hand)])
+            obj = plant.CollectRegisteredGeometries([plant.get_body(BodyIndex(st.object_body_index))])
+            self._filter_id = manager.ApplyTransient(CollisionFilterDeclaration().ExcludeBetween(hand, obj))
+        elif enabled and self._filter_id is not None:
+            manager.RemoveDeclaration(self._filter_id)
+            self._filter_id = None
 
     def observation(self) -> Observation:
         d, c = self.diagram, self.context
