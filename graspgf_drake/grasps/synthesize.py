@@ -39,6 +39,7 @@ class SynthesisSettings:
     keep: int = 5
     enough: int = 8             # stop lift-testing an object once this many passed
     seed: int = 0
+    plot_dir: str | None = None  # energy curves + contact sheet of the verified grasps, per object
 
 
 def quat_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -100,6 +101,12 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
                              "wrist_quat": cands.wrist_quat[i] / np.linalg.norm(cands.wrist_quat[i]),
                              "energy": float(cands.energies["total"][i])})
     kept = most_diverse(verified, settings.keep)
+    if settings.plot_dir:
+        from graspgf_drake.grasps.plots import plot_contact_sheet, plot_energy_history
+        plot_energy_history(cands, Path(settings.plot_dir) / f"{name}_energy.png")
+        ids = [int(np.flatnonzero((cands.joints == g["joints"]).all(axis=1))[0]) for g in kept]
+        plot_contact_sheet(cands, obj.cloud, Path(settings.plot_dir) / f"{name}_verified.png",
+                           indices=ids or None, n_show=max(len(ids), 1))
     return {"name": name, "kept": kept, "n_candidates": settings.candidates, "n_tested": tested,
             "n_verified": len(verified), "t_optimise": t_opt, "t_total": time.perf_counter() - t0,
             "object_pose": object_rest_pose(obj), "cloud": obj.cloud}
@@ -210,6 +217,8 @@ def main(argv=None) -> None:
     ap.add_argument("--keep", type=int, default=SynthesisSettings.keep)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1, help="processes (each builds its own Drake Diagrams)")
+    ap.add_argument("--plots", type=Path, default=None,
+                    help="write per-object energy curves and a contact sheet of the kept grasps here")
     args = ap.parse_args(argv)
     from graspgf_drake.objects import ObjectLibrary, quick_object_names
 
@@ -221,6 +230,8 @@ def main(argv=None) -> None:
         names = args.names or lib.names(args.split)
         settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep,
                                      max(args.keep, 8), args.seed)
+    if args.plots:
+        settings.plot_dir = str(args.plots)
     names = names[args.start:]
     if args.objects is not None:
         names = names[:args.objects]
