@@ -59,9 +59,10 @@ def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dic
     if ckpt.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: checkpoint format_version is {ckpt.get('format_version')!r}, "
                               f"this code reads {FORMAT_VERSION}")
-    for key in ("config", "model", "ema"):
-        if key not in ckpt:
-            raise CheckpointError(f"{path}: checkpoint lacks '{key}'")
+    if "config" not in ckpt:
+        raise CheckpointError(f"{path}: checkpoint lacks 'config'")
+    if "model" not in ckpt and "ema" not in ckpt:
+        raise CheckpointError(f"{path}: checkpoint lacks 'model' and 'ema' weights")
     return ckpt
 
 
@@ -87,5 +88,26 @@ def load_score_model(path: str | Path, device: str | torch.device = "cpu",
     except Exception as e:  # noqa: BLE001
         raise CheckpointError(f"{path}: bad 'config' in checkpoint ({e})") from e
     model = ScoreNet(cfg).to(device)
-    load_state(model, ckpt["ema" if use_ema else "model"], f"{path} ({'ema' if use_ema else 'model'})")
+    key = "ema" if use_ema and "ema" in ckpt else "model"
+    if key not in ckpt:
+        raise CheckpointError(f"{path}: checkpoint has no '{key}' weights")
+    state = {k: v.float() if v.is_floating_point() else v for k, v in ckpt[key].items()}
+    load_state(model, state, f"{path} ({key})")
     return model.eval(), cfg
+
+
+def export_inference_checkpoint(src: str | Path, dst: str | Path, half: bool = True) -> Path:
+    """A small deployable file from a training checkpoint: config + EMA weights only (fp16 by default).
+
+    Training checkpoints also hold the raw weights, Adam moments and RNG states (about 4x larger);
+    the demo and deployment need only the EMA weights. fp16 storage halves the size again and is
+    loaded back as fp32 (the difference in a^p is below 1e-3; see tests/test_score.py).
+    """
+    ckpt = read_checkpoint(src)
+    ema = ckpt.get("ema", ckpt.get("model"))
+    if ema is None:
+        raise CheckpointError(f"{src}: no weights to export")
+    weights = {k: (v.half() if half and v.is_floating_point() else v).contiguous() for k, v in ema.items()}
+    info = {k: ckpt[k] for k in ("step", "epoch", "train_info") if k in ckpt}
+    return save_checkpoint({"config": ckpt["config"], "model": weights, "exported_from": str(src), **info}, dst)
+
