@@ -67,3 +67,17 @@ def test_simulate_grasps_an_easy_object(quick_grasps, object_cache):
 def test_simulate_bad_object_name(quick_grasps, object_cache):
     r = _simulate("--object", "no_such_thing", "--grasps", str(quick_grasps), "--cache-dir", str(object_cache))
     assert r.returncode != 0 and "no_such_thing" in (r.stderr + r.stdout)
+
+
+def test_evaluate_without_approach_collision_leaves_object_still(quick_grasps, object_cache):
+    from graspgf_drake.task.evaluate import evaluate, make_policy
+    ds = dsio.load(quick_grasps)
+    lib = ObjectLibrary(cache_dir=object_cache)
+    name = str(ds.object_names[ds.object_index[0]])
+    sub = dsio.GraspDataset(ds.joints, ds.wrist_pos, ds.wrist_quat, ds.object_index, ds.object_names,
+                            ds.object_pose, ds.clouds)
+    summary, rows = evaluate(sub, {name: lib.get(name)}, make_policy("scripted", None), episodes=2,
+                             collision_during_approach=False, progress=False)
+    assert summary.episodes == 2
+    # With hand-object contact off until the lift, the hand cannot push the object during the approach.
+    assert all(r["translation_cm"] < 0.05 for r in rows), rows
