@@ -24,14 +24,13 @@ a killed writer leaves either the old file or the new one, never a torn one.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from graspgf_drake import hand_description as hd
+from graspgf_drake.atomic_file import atomic_write
 
 FORMAT_VERSION = 1
 N_JOINTS = len(hd.ACTUATED_JOINTS)
@@ -134,22 +133,12 @@ def validate(ds: GraspDataset) -> None:
 def save(ds: GraspDataset, path: str | Path) -> Path:
     """Write atomically: a temporary file in the same folder, fsync, then rename over ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     validate(ds)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(
-                f, format_version=np.int64(FORMAT_VERSION), joints=ds.joints, joints_normalised=ds.joints_normalised,
-                wrist_pos=ds.wrist_pos, wrist_quat=ds.wrist_quat, object_index=ds.object_index,
-                object_names=ds.object_names, object_pose=ds.object_pose, clouds=ds.clouds)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path, suffix=".tmp.npz") as f:
+        np.savez_compressed(
+            f, format_version=np.int64(FORMAT_VERSION), joints=ds.joints, joints_normalised=ds.joints_normalised,
+            wrist_pos=ds.wrist_pos, wrist_quat=ds.wrist_quat, object_index=ds.object_index,
+            object_names=ds.object_names, object_pose=ds.object_pose, clouds=ds.clouds)
     return path
 
 

@@ -17,15 +17,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from graspgf_drake.atomic_file import atomic_write_text
 from graspgf_drake.grasps import dataset as dsio
 
 DEFAULT_CACHE = Path(".cache/objects")
@@ -112,15 +111,6 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
             "object_pose": object_rest_pose(obj), "cloud": obj.cloud}
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 class SplitWriter:
     """The output data set + progress file; merges one object's result at a time, atomically."""
 
@@ -149,7 +139,7 @@ class SplitWriter:
             dsio.save(self.ds, self.out)
         stats = {k: result[k] for k in ("n_candidates", "n_tested", "n_verified", "t_optimise", "t_total")}
         self.progress["objects"][result["name"]] = {"n_kept": len(kept), **stats}
-        _atomic_write_text(self.progress_path, json.dumps(self.progress, indent=1))
+        atomic_write_text(self.progress_path, json.dumps(self.progress, indent=1))
 
 
 def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSettings, workers: int = 1,

@@ -10,12 +10,11 @@ renamed over the target, so a killed writer leaves the previous checkpoint intac
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import torch
 
+from graspgf_drake.atomic_file import atomic_write
 from graspgf_drake.score.score_net import ScoreNet, ScoreNetConfig
 
 FORMAT = "graspgf-score-checkpoint"
@@ -29,19 +28,8 @@ class CheckpointError(ValueError):
 def save_checkpoint(payload: dict, path: str | Path) -> Path:
     """Write ``payload`` (format keys added) atomically to ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {**payload, "format": FORMAT, "format_version": FORMAT_VERSION}
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path) as f:
+        torch.save({**payload, "format": FORMAT, "format_version": FORMAT_VERSION}, f)
     return path
 
 
