@@ -107,3 +107,10 @@ def test_most_diverse_picks_spread():
     chosen = most_diverse(grasps, 3)
     xs = sorted(g["wrist_pos"][0] for g in chosen)
     assert xs == [0.0, 0.1, 0.2]
+
+
+def test_interleave_categories_covers_every_category_first():
+    from graspgf_drake.grasps.synthesize import interleave_categories
+    names = ["a_0", "a_1", "a_2", "b_0", "c_0", "c_1"]
+    out = interleave_categories(names, lambda n: n.split("_")[0])
+    assert out[:3] == ["a_0", "b_0", "c_0"] and sorted(out) == sorted(names)

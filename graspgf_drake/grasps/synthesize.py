@@ -142,6 +142,21 @@ class SplitWriter:
         atomic_write_text(self.progress_path, json.dumps(self.progress, indent=1))
 
 
+def interleave_categories(names: list[str], category_of) -> list[str]:
+    """Round-robin over categories (order within a category kept), so any prefix of a long run
+    covers every category instead of the alphabetically first ones."""
+    groups: dict[str, list[str]] = {}
+    for n in names:
+        groups.setdefault(category_of(n), []).append(n)
+    out, k = [], 0
+    while len(out) < len(names):
+        for g in groups.values():
+            if k < len(g):
+                out.append(g[k])
+        k += 1
+    return out
+
+
 def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSettings, workers: int = 1,
         quiet: bool = False) -> SplitWriter:
     from tqdm import tqdm
@@ -217,7 +232,7 @@ def main(argv=None) -> None:
         names = quick_object_names()[:3]
         settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, seed=args.seed)
     else:
-        names = args.names or lib.names(args.split)
+        names = args.names or interleave_categories(lib.names(args.split), lib.category_of)
         settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep,
                                      max(args.keep, 8), args.seed)
     if args.plots:
