@@ -14,6 +14,7 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 VARIANTS = ("floating_wrist", "ur10e")
+ARM_COMMANDS = ("wrist_pose", "joint_position")
 CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -25,7 +26,8 @@ class ScenarioError(ValueError):
 @dataclass
 class Scenario:
     # "floating_wrist": the paper's training set-up, the wrist pose driven by 6 PD-driven base
-    # joints. "ur10e": the hand on a UR10e whose joints follow the wrist through differential IK.
+    # joints. "ur10e": the hand on a UR10e whose joints follow the wrist through differential IK
+    # (or follow joint commands, see ``arm_command``).
     variant: str = "floating_wrist"
     time_step: float = 1e-3
     contact_model: str = "point"
@@ -47,6 +49,13 @@ class Scenario:
     # the shoulder and elbow singularities (graspgf_drake/arm/ur10e_description.DEFAULT_BASE_POSE).
     arm_base_pose: list[float] = field(default_factory=lambda: [0.0, -0.75, 0.0, 0.0, 0.0, 1.5707963267948966])
     diff_ik_period: float = 0.005
+    # What the station's arm input is (ur10e only). "wrist_pose": the input ``wrist_pose_desired``,
+    # tracked by differential IK inside the station. "joint_position": the input
+    # ``arm_position_commanded`` (6 UR10e joints, like a real UR driver and manipulation's
+    # ``iiwa.position``), sampled every ``arm_command_period`` (the UR10E_COMMAND period); the
+    # PD's desired velocity is the finite difference of successive samples.
+    arm_command: str = "wrist_pose"
+    arm_command_period: float = 0.005
     # Friction of hand and objects (the table's is in its SDF).
     friction: float = 0.8
 
@@ -65,6 +74,16 @@ class Scenario:
         if abs(ratio - round(ratio)) > 1e-6:
             raise ScenarioError(f"scenario field 'policy_dt' ({self.policy_dt}) must be a multiple of "
                                 f"time_step ({self.time_step})")
+        if self.arm_command not in ARM_COMMANDS:
+            raise ScenarioError(f"scenario field 'arm_command' is {self.arm_command!r}; expected one of {ARM_COMMANDS}")
+        if self.arm_command == "joint_position" and self.variant != "ur10e":
+            raise ScenarioError(f"scenario field 'arm_command' is 'joint_position', which needs variant 'ur10e' "
+                                f"(the {self.variant!r} variant takes only 'wrist_pose')")
+        if self.arm_command == "joint_position":
+            ratio = self.arm_command_period / self.time_step
+            if not self.arm_command_period > 0 or abs(ratio - round(ratio)) > 1e-6:
+                raise ScenarioError(f"scenario field 'arm_command_period' ({self.arm_command_period}) must be a "
+                                    f"positive multiple of time_step ({self.time_step})")
         if len(self.arm_base_pose) != 6:
             raise ScenarioError("scenario field 'arm_base_pose' must have 6 numbers [x, y, z, roll, pitch, yaw]")
         for f in dataclasses.fields(self):

@@ -6,7 +6,12 @@ LCM hardware interface plug into either:
 
 inputs
     ``finger_targets`` (18)      desired actuated finger joints, radians, ACTUATED_JOINTS order.
-    ``wrist_pose_desired`` (7)   desired rh_wrist pose in the world [x, y, z, qw, qx, qy, qz].
+    ``wrist_pose_desired`` (7)   desired rh_wrist pose in the world [x, y, z, qw, qx, qy, qz]
+                                 (``arm_command: wrist_pose``, the default, both variants).
+    ``arm_position_commanded`` (6)  UR10e joint positions, rad, ``ur10e_description.JOINT_NAMES``
+                                 order, in place of ``wrist_pose_desired`` (variant ``ur10e`` with
+                                 ``arm_command: joint_position``, like ``iiwa.position`` in
+                                 manipulation's HardwareStation; see :class:`ArmJointCommand`).
 outputs
     ``finger_state`` (44)        22 finger joint positions (FINGER_JOINTS order), then 22 velocities.
     ``wrist_pose_measured`` (7)  rh_wrist pose in the world.
@@ -34,7 +39,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import (BodyIndex, ModelInstanceIndex, PdControllerGains, PrismaticJoint, RevoluteJoint,
                                     SpatialInertia, UnitInertia)
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from graspgf_drake import hand_description as hd
@@ -149,6 +154,70 @@ class WristPoseToFloatingJoints(LeafSystem):
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[:12])
 
 
+class ArmJointCommand(LeafSystem):
+    """Turns commanded UR10e joints into the arm PD's desired state [q_cmd; v_ff] (12).
+
+    The ``ur10e`` station's ``arm_command: joint_position`` mode. Every ``period`` (the command
+    period, 5 ms like UR10E_COMMAND) it samples ``arm_position_commanded`` (6); ``v_ff`` is the
+    finite difference of successive samples, clipped to the UR10e velocity limits. Why not v_ff = 0:
+    the PD's damping would then pull against every motion and the arm would lag a moving command
+    by kd/kp * v (33 ms of motion on the shoulder); with the finite difference it tracks a
+    rate-limited command stream as the differential IK's [q_d; v_d] did. A step command gives
+    v_ff at the velocity limit for one period, then 0. The sampling also matches the timing of the
+    wrist-pose mode (the IK sampled its input at the same period and phase).
+
+    State [q_cmd (6), v_ff (6), initialised flag]. :meth:`initialise` (``Station.set_wrist``)
+    sets it; otherwise ``Simulator.Initialize`` seeds q_cmd from ``arm_position_measured`` so the
+    PD holds the arm where it is until the first sample.
+    """
+
+    def __init__(self, period: float):
+        super().__init__()
+        from graspgf_drake.arm import ur10e_description as ur
+        self._period = float(period)
+        self._v_lim = np.asarray(ur.VELOCITY_LIMITS, dtype=float)
+        self._cmd = self.DeclareVectorInputPort("arm_position_commanded", 6)
+        self._measured = self.DeclareVectorInputPort("arm_position_measured", 6)
+        self._state = self.DeclareDiscreteState(13)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialise_event)
+        self.DeclareVectorOutputPort("arm_desired_state", 12, self._output, {self.discrete_state_ticket(self._state)})
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    def initialise(self, context, q) -> None:
+        """Hold ``q`` (zero velocity) until the first sample."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"initial arm positions must be 6 finite numbers, got {q!r}")
+        context.SetDiscreteState(self._state, np.concatenate([q, np.zeros(6), [1.0]]))
+
+    def _initialise_event(self, context, discrete_state) -> EventStatus:
+        x = context.get_discrete_state(self._state).get_value()
+        if x[12] > 0.5:
+            return EventStatus.DidNothing()
+        q = np.asarray(self._measured.Eval(context), dtype=float)
+        discrete_state.set_value(self._state, np.concatenate([q, np.zeros(6), [1.0]]))
+        return EventStatus.Succeeded()
+
+    def _update(self, context, discrete_state) -> EventStatus:
+        x = context.get_discrete_state(self._state).get_value()
+        q = np.asarray(self._cmd.Eval(context), dtype=float)
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"ArmJointCommand: arm_position_commanded is not finite: {q}")
+        if x[12] < 0.5:
+            v = np.zeros(6)
+        else:
+            v = np.clip((q - x[:6]) / self._period, -self._v_lim, self._v_lim)
+        discrete_state.set_value(self._state, np.concatenate([q, v, [1.0]]))
+        return EventStatus.Succeeded()
+
+    def _output(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[:12])
+
+
 class BodyPoseOutput(LeafSystem):
     """Picks one body's pose out of the plant's body_poses output as a 7-vector."""
 
@@ -180,7 +249,8 @@ class Station:
     hand: ModelInstanceIndex
     object_instance: ModelInstanceIndex | None
     wrist_instance: ModelInstanceIndex | None  # floating_wrist or the UR10e
-    wrist_command: LeafSystem  # WristPoseToFloatingJoints or the differential-IK tracker
+    # WristPoseToFloatingJoints, the differential-IK tracker, or ArmJointCommand (joint_position).
+    wrist_command: LeafSystem
     finger_position_indices: np.ndarray  # FINGER_JOINTS -> plant positions
     finger_velocity_indices: np.ndarray
     actuated_position_indices: np.ndarray  # ACTUATED_JOINTS -> plant positions
@@ -200,7 +270,11 @@ class Station:
         self.plant.SetVelocities(pc, v)
 
     def set_wrist(self, root_context, pose: np.ndarray) -> None:
-        """Put the hand at ``pose`` (and its command there, so nothing jumps at t = 0)."""
+        """Put the hand at ``pose`` (and its command there, so nothing jumps at t = 0).
+
+        On the UR10e (either ``arm_command``) the arm's joints come from IK for ``pose`` near
+        HOME_POSITIONS; in ``joint_position`` mode the command system then holds those joints.
+        """
         pc = self.plant_context(root_context)
         if self.scenario.variant == "floating_wrist":
             q = wrist_pose_to_floating_q(pose)
@@ -212,8 +286,11 @@ class Station:
             q_arm = kinematics.solve_wrist_ik(pose, arm_base_transform(self.scenario), q_seed=ur.HOME_POSITIONS)
             self.plant.SetPositions(pc, self.wrist_instance, q_arm)
             self.plant.SetVelocities(pc, self.wrist_instance, np.zeros(6))
-            self.wrist_command.set_initial_positions(
-                self.wrist_command.GetMyMutableContextFromRoot(root_context), q_arm)
+            cmd_ctx = self.wrist_command.GetMyMutableContextFromRoot(root_context)
+            if self.scenario.arm_command == "joint_position":
+                self.wrist_command.initialise(cmd_ctx, q_arm)  # no IK in this mode: hold q_arm
+            else:
+                self.wrist_command.set_initial_positions(cmd_ctx, q_arm)
 
     def set_object(self, root_context, pose: np.ndarray) -> None:
         if self.object_body_index is None:
@@ -278,9 +355,12 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
         wrist_command = b.AddNamedSystem("wrist_pose_to_floating_joints", WristPoseToFloatingJoints(scenario.wrist_command_period))
         b.Connect(wrist_command.get_output_port(), plant.get_desired_state_input_port(wrist_instance))
     else:
-        from graspgf_drake.arm import wrist_tracking
-        wrist_command = b.AddNamedSystem("wrist_differential_ik", wrist_tracking.WristDifferentialIK(
-            arm_base_transform(scenario), period=scenario.diff_ik_period))
+        if scenario.arm_command == "joint_position":
+            wrist_command = b.AddNamedSystem("arm_joint_command", ArmJointCommand(scenario.arm_command_period))
+        else:
+            from graspgf_drake.arm import wrist_tracking
+            wrist_command = b.AddNamedSystem("wrist_differential_ik", wrist_tracking.WristDifferentialIK(
+                arm_base_transform(scenario), period=scenario.diff_ik_period))
         b.Connect(wrist_command.GetOutputPort("arm_desired_state"), plant.get_desired_state_input_port(wrist_instance))
         demux = b.AddNamedSystem("arm_state_demux", Demultiplexer([6, 6]))
         b.Connect(plant.get_state_output_port(wrist_instance), demux.get_input_port())
@@ -309,7 +389,10 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
         AddDefaultVisualization(b, meshcat=meshcat)
 
     b.ExportInput(targets.get_input_port(), "finger_targets")
-    b.ExportInput(wrist_command.GetInputPort("wrist_pose_desired"), "wrist_pose_desired")
+    if scenario.arm_command == "joint_position":
+        b.ExportInput(wrist_command.GetInputPort("arm_position_commanded"), "arm_position_commanded")
+    else:
+        b.ExportInput(wrist_command.GetInputPort("wrist_pose_desired"), "wrist_pose_desired")
     b.ExportOutput(finger_state.get_output_port(), "finger_state")
     b.ExportOutput(wrist_pose.get_output_port(), "wrist_pose_measured")
     b.ExportOutput(object_pose.get_output_port(), "object_pose")

@@ -1,7 +1,8 @@
 """Simulated UR10e + ShadowHand + object + human tracker that speak the real robots' LCM messages.
 
 ``python -m systems.hardware_sim --lcm-url URL --scenario ur10e.yaml --object cylinder_000`` runs the
-station (``build_station``, ur10e variant) and in place of the robot drivers:
+station (``build_station``, ur10e variant, ``arm_command: joint_position``) and in place of the robot
+drivers:
 
 * consumes ``UR10E_COMMAND`` (lcmt_iiwa_command) and ``SHADOW_HAND_COMMAND`` (lcmt_robot_state),
   holding the last valid command and logging (and counting) invalid ones, as a driver would;
@@ -12,10 +13,11 @@ station (``build_station``, ur10e variant) and in place of the robot drivers:
   captured once and re-sent every 0.5 s with the same utime for late subscribers;
 * optionally injects faults into its own outgoing messages (``--fault CHANNEL:KIND:START:END``).
 
-The station's ur10e variant takes a wrist pose, not joint positions, so a joint command enters it as
-the hand-mount pose of the commanded joints (forward kinematics), which the station's differential
-IK turns back into the same joints within one 5 ms period (6 DoF, no redundancy). A station input
-for joint commands would remove that step (see docs/lcm_deployment.md, "Limitations").
+Like a real UR10e driver, the simulator takes joint commands: the last valid UR10E_COMMAND goes
+straight into the station's ``arm_position_commanded`` input (the scenario's ``arm_command`` is
+forced to ``joint_position``, whatever the YAML says), which the arm's PD tracks as
+[q_cmd; finite-difference velocity] sampled every ``arm_command_period`` (5 ms). There is no
+wrist pose and no IK on the robot side.
 
 ``--log PATH`` records all traffic to an LCM log; ``--replay PATH`` republishes a log instead of
 simulating. utimes are the simulated clock plus ``CLOCK_OFFSET`` (1 s), so none is the reserved 0.
@@ -24,6 +26,7 @@ simulating. utimes are the simulated clock plus ``CLOCK_OFFSET`` (1 s), so none 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 
@@ -31,16 +34,14 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.lcm import DrakeLcm
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
 from pydrake.systems.primitives import ConstantValueSource
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.arm import ur10e_description as ur
-from graspgf_drake.arm.kinematics import ArmKinematics
-from graspgf_drake.arm.pose import pose_from_rigid_transform
 from graspgf_drake.scenario import Scenario
-from graspgf_drake.station import Station, arm_base_transform, build_station, pose_to_vector, vector_to_pose
+from graspgf_drake.station import Station, build_station, pose_to_vector, vector_to_pose
 from graspgf_drake.task.episode import lift_poses
 from graspgf_drake.task.observation import split_finger_state
 from systems import lcm_messages as lm
@@ -146,17 +147,12 @@ class _CommandReceiver(LeafSystem):
 
 
 class ArmCommandReceiver(_CommandReceiver):
-    """UR10E_COMMAND -> ``arm_position_commanded`` (6) and its hand-mount pose ``wrist_pose_desired``."""
+    """UR10E_COMMAND -> ``arm_position_commanded`` (6), the station's joint-command input."""
 
-    def __init__(self, X_WB, period: float):
+    def __init__(self, period: float):
         super().__init__(lm.UR10E_COMMAND, 6, lm.decode_arm_command, ur.POSITION_LOWER, ur.POSITION_UPPER, period)
-        self._kin = ArmKinematics(X_WB)
         self.DeclareVectorOutputPort("arm_position_commanded", 6,
                                      lambda c, o: o.SetFromVector(self.command(c)), {self.xd_ticket()})
-        self.DeclareVectorOutputPort("wrist_pose_desired", 7, self._calc_pose, {self.xd_ticket()})
-
-    def _calc_pose(self, context, out: BasicVector):
-        out.SetFromVector(pose_from_rigid_transform(self._kin.wrist_pose(self.command(context))))
 
 
 class HandCommandReceiver(_CommandReceiver):
@@ -320,13 +316,14 @@ def build_hardware_sim(scenario: Scenario, obj, lcm, task: HumanTask, faults=(),
     b = DiagramBuilder()
     if lcm_interface:
         b.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
-    station = build_station(scenario, obj, meshcat=meshcat)
+    # The robot side takes joint commands, like the real UR10e driver.
+    station = build_station(dataclasses.replace(scenario, arm_command="joint_position"), obj, meshcat=meshcat)
     sd = b.AddNamedSystem("station", station.diagram)
     plant, arm = station.plant, station.wrist_instance
     q_idx = [plant.GetJointByName(n, arm).position_start() for n in ur.JOINT_NAMES]
     v_idx = [plant.num_positions() + plant.GetJointByName(n, arm).velocity_start() for n in ur.JOINT_NAMES]
     subs = add_subscribers(b, lcm, (lm.UR10E_COMMAND, lm.SHADOW_HAND_COMMAND))
-    arm_rx = b.AddNamedSystem("ur10e_driver", ArmCommandReceiver(arm_base_transform(scenario), scenario.time_step))
+    arm_rx = b.AddNamedSystem("ur10e_driver", ArmCommandReceiver(scenario.time_step))
     hand_rx = b.AddNamedSystem("shadow_hand_driver", HandCommandReceiver(scenario.time_step))
     arm_tx = b.AddNamedSystem("ur10e_status", ArmStatusSender(q_idx, v_idx, plant.num_multibody_states(), faults))
     hand_tx = b.AddNamedSystem("shadow_hand_status", HandStatusSender(faults))
@@ -342,7 +339,7 @@ def build_hardware_sim(scenario: Scenario, obj, lcm, task: HumanTask, faults=(),
     hand_q = b.AddNamedSystem("hand_position_selector", _ActuatedPositions())
     b.Connect(sd.GetOutputPort("finger_state"), hand_q.get_input_port())
     b.Connect(hand_q.get_output_port(), hand_rx.GetInputPort("initial_position"))
-    b.Connect(arm_rx.GetOutputPort("wrist_pose_desired"), sd.GetInputPort("wrist_pose_desired"))
+    b.Connect(arm_rx.GetOutputPort("arm_position_commanded"), sd.GetInputPort("arm_position_commanded"))
     b.Connect(hand_rx.GetOutputPort("finger_targets"), sd.GetInputPort("finger_targets"))
 
     b.Connect(sd.GetOutputPort("plant_state"), arm_tx.GetInputPort("plant_state"))

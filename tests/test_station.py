@@ -127,3 +127,48 @@ def test_scenario_yaml_and_errors(tmp_path):
         load_scenario(tmp_path / "missing.yaml")
     with pytest.raises(ScenarioError, match="policy_dt"):
         load_scenario(None, policy_dt=0.0255)
+
+
+def test_ur10e_joint_command_station_tracks_commanded_joints():
+    """arm_command: joint_position: no IK; arm_position_commanded drives the arm's PD directly."""
+    from graspgf_drake.arm import ur10e_description as ur
+    st = build_station(load_scenario("ur10e.yaml", arm_command="joint_position"))
+    d = st.diagram
+    inputs = {d.get_input_port(i).get_name() for i in range(d.num_input_ports())}
+    assert inputs == {"finger_targets", "arm_position_commanded"}
+    wrist_mode = build_station(load_scenario("ur10e.yaml")).diagram
+    names = lambda dg: [dg.get_output_port(i).get_name() for i in range(dg.num_output_ports())]  # noqa: E731
+    assert names(d) == names(wrist_mode)  # every output as in the wrist-pose station
+    pose = np.array([0, 0, 0.3, 0, 1, 0, 0.0])  # fingers down, 0.3 m above the table
+    for offset in (np.zeros(6), np.array([0.1, -0.08, 0.1, 0.1, -0.1, 0.15])):  # hold, then a step
+        sim = Simulator(d)
+        ctx = sim.get_mutable_context()
+        st.set_wrist(ctx, pose)  # IK for the start configuration, the command system holds it
+        st.set_fingers(ctx, hd.open_hand())
+        pc = st.plant_context(ctx)
+        q0 = st.plant.GetPositions(pc, st.wrist_instance)
+        assert np.linalg.norm(d.GetOutputPort("wrist_pose_measured").Eval(ctx)[:3] - pose[:3]) < 1e-3
+        target = q0 + offset
+        d.GetInputPort("arm_position_commanded").FixValue(ctx, target)
+        d.GetInputPort("finger_targets").FixValue(ctx, hd.open_hand())
+        sim.Initialize()
+        desired = st.wrist_command.GetOutputPort("arm_desired_state").Eval(st.wrist_command.GetMyContextFromRoot(ctx))
+        np.testing.assert_allclose(desired, np.concatenate([q0, np.zeros(6)]))  # nothing jumps at t = 0
+        sim.AdvanceTo(0.5)
+        q = st.plant.GetPositions(pc, st.wrist_instance)
+        assert np.abs(q - target).max() < 1e-3, (offset, q - target)
+        assert np.all(np.abs(st.plant.GetVelocities(pc, st.wrist_instance)) < ur.VELOCITY_LIMITS)
+
+
+def test_joint_position_arm_command_needs_ur10e(tmp_path):
+    f = tmp_path / "joints.yaml"
+    f.write_text("variant: ur10e\narm_command: joint_position\n")
+    assert load_scenario(f).arm_command == "joint_position"
+    f.write_text("variant: floating_wrist\narm_command: joint_position\n")
+    with pytest.raises(ScenarioError, match="arm_command"):
+        load_scenario(f)
+    with pytest.raises(ScenarioError, match="arm_command"):
+        load_scenario("floating_wrist.yaml", arm_command="joint_position")
+    with pytest.raises(ScenarioError, match="arm_command"):
+        load_scenario("ur10e.yaml", arm_command="joints")
+    assert load_scenario("ur10e.yaml").arm_command == "wrist_pose"
