@@ -31,7 +31,7 @@ from pydrake.systems.analysis import Simulator  # noqa: E402
 from graspgf_drake import hand_description as hd  # noqa: E402
 from graspgf_drake.arm import ur10e_description as ur  # noqa: E402
 from graspgf_drake.arm.kinematics import arm_kinematics  # noqa: E402
-from graspgf_drake.arm.pose import pose_from_rigid_transform  # noqa: E402
+from graspgf_drake.poses import pose_from_rigid_transform  # noqa: E402
 from graspgf_drake.scenario import load_scenario  # noqa: E402
 from systems import lcm_messages as lm  # noqa: E402
 from systems.deploy import CONTROL_PERIOD, build_deploy, default_policy  # noqa: E402

@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import Value
 from pydrake.geometry import Meshcat, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
@@ -44,6 +43,7 @@ from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.model_writer import SHADOW_HAND_SDF, TABLE_SDF
+from graspgf_drake.poses import pose_to_vector, vector_to_pose  # noqa: F401 (re-exported)
 from graspgf_drake.scenario import Scenario
 
 # Last frame of the floating chain, in rh_wrist axes: x = (y + z)/sqrt(2), y = x_wrist.
@@ -51,21 +51,6 @@ _R_WRIST_F = RotationMatrix(np.array([[0.0, 1.0, 0.0],
                                       [1 / np.sqrt(2), 0.0, 1 / np.sqrt(2)],
                                       [1 / np.sqrt(2), 0.0, -1 / np.sqrt(2)]]))
 FLOATING_JOINTS = ("wrist_x", "wrist_y", "wrist_z", "wrist_yaw", "wrist_pitch", "wrist_roll")
-
-
-def pose_to_vector(X: RigidTransform) -> np.ndarray:
-    q = X.rotation().ToQuaternion()
-    return np.concatenate([X.translation(), [q.w(), q.x(), q.y(), q.z()]])
-
-
-def vector_to_pose(v: np.ndarray) -> RigidTransform:
-    v = np.asarray(v, dtype=float)
-    if v.shape != (7,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"a pose must be 7 finite numbers [x, y, z, qw, qx, qy, qz], got {v!r}")
-    n = np.linalg.norm(v[3:])
-    if n < 1e-9:
-        raise ValueError(f"pose quaternion has zero norm: {v[3:]}")
-    return RigidTransform(Quaternion(v[3:] / n), v[:3])
 
 
 def arm_base_transform(scenario: Scenario) -> RigidTransform:

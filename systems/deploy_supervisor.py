@@ -32,7 +32,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.arm.kinematics import ArmKinematics
-from graspgf_drake.arm.pose import pose_from_rigid_transform
+from graspgf_drake.poses import pose_from_rigid_transform
 from graspgf_drake.task.observation import HISTORY, Observation
 from systems import lcm_messages as lm
 from systems.finger_controller import ACTION_SCALE, N_ACT

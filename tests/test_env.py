@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from graspgf_drake import hand_description as hd
 from graspgf_drake.grasps import dataset as dsio
 from graspgf_drake.objects import ObjectLibrary
 from graspgf_drake.task.env import GraspEnv, make_env_fn

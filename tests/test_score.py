@@ -13,7 +13,7 @@ from torch import nn
 from graspgf_drake import hand_description as hd
 from graspgf_drake.grasps import dataset as gds
 from graspgf_drake.score import checkpoint as ck
-from graspgf_drake.score.pointnet2 import PointNet2Config, SAConfig, ball_query, build_groups, farthest_point_sample
+from graspgf_drake.score.pointnet2 import PointNet2Config, SAConfig, ball_query, farthest_point_sample
 from graspgf_drake.score.primitive import PrimitivePolicy, primitive_action, score_to_action
 from graspgf_drake.score.sampling import sample_joints, sample_normalised
 from graspgf_drake.score.score_net import ScoreNet, ScoreNetConfig, quat_to_matrix

@@ -18,7 +18,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
 from graspgf_drake.arm import ur10e_description as ur
-from graspgf_drake.arm.pose import as_rigid_transform, pose_from_rigid_transform, rotation_angle
+from graspgf_drake.poses import as_rigid_transform, pose_from_rigid_transform, rotation_angle
 
 # Farthest a wrist (hand mount) can be from the shoulder joint: |a2| + |a3| + wrist offsets.
 _REACH = float(abs(ur.DH_A[1]) + abs(ur.DH_A[2]) + np.hypot(ur.DH_D[3], ur.DH_D[4])

@@ -252,7 +252,7 @@ def add_ur10e(plant, parser, X_WB=None):
     """
     from pydrake.multibody.tree import PdControllerGains
 
-    from graspgf_drake.arm.pose import as_rigid_transform
+    from graspgf_drake.poses import as_rigid_transform
 
     if plant.is_finalized():
         raise RuntimeError("add_ur10e: the plant is already finalized; add the arm before Finalize()")

@@ -22,7 +22,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from graspgf_drake.arm import ur10e_description as ur
 from graspgf_drake.arm.kinematics import ArmKinematics
-from graspgf_drake.arm.pose import as_rigid_transform
+from graspgf_drake.poses import as_rigid_transform
 
 DEFAULT_PERIOD = 0.005
 

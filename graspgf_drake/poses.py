@@ -1,6 +1,7 @@
 """Conversions between the project's 7-vector poses ``[x, y, z, qw, qx, qy, qz]`` and Drake transforms.
 
-The arm API accepts either form so callers can pass trajectory rows straight in.
+One implementation for the whole project; APIs accept either form so callers can pass trajectory
+rows straight in. ``pose_to_vector`` / ``vector_to_pose`` are the short names used outside the arm.
 """
 
 from __future__ import annotations
@@ -34,3 +35,7 @@ def pose_from_rigid_transform(X: RigidTransform) -> np.ndarray:
 def rotation_angle(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
     """Angle (rad) of the rotation taking orientation ``R_a`` to ``R_b``."""
     return float(R_a.InvertAndCompose(R_b).ToAngleAxis().angle())
+
+
+pose_to_vector = pose_from_rigid_transform
+vector_to_pose = as_rigid_transform
