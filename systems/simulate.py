@@ -88,6 +88,8 @@ def main(argv=None) -> int:
     if args.meshcat or args.html:
         from pydrake.geometry import Meshcat, MeshcatParams
         meshcat = Meshcat(MeshcatParams(host="localhost"))
+        target = spec.object_pose[:3]
+        meshcat.SetCameraPose(target + np.array([0.45, -0.45, 0.35]), target)
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     episode = GraspEpisode(scenario, obj, policy=policy, meshcat=meshcat)
