@@ -52,6 +52,7 @@ class TrainConfig:
     max_minutes: float | None = None
     max_steps: int | None = None
     checkpoint_every: int = 500
+    val_every: int = 1          # epochs between validation losses (small data sets: many tiny epochs)
     resume: bool = True
     progress: bool = True
     model: ScoreNetConfig = field(default_factory=ScoreNetConfig)
@@ -141,7 +142,8 @@ def evaluate(model: ScoreNet, data: _Tensors, seed: int, batch_size: int = 512) 
     return total / n
 
 
-def save_loss_plot(train_losses: list[float], val_losses: list[float], steps_per_epoch: int, path: Path) -> None:
+def save_loss_plot(train_losses: list[float], val_losses: list[float], steps_per_epoch: int, path: Path,
+                   val_every: int = 1) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -154,7 +156,7 @@ def save_loss_plot(train_losses: list[float], val_losses: list[float], steps_per
         if w > 1:
             ax.plot(np.arange(w - 1, len(y)), np.convolve(y, np.ones(w) / w, "valid"), label=f"train ({w}-step mean)")
     if val_losses:
-        ax.plot(np.arange(1, len(val_losses) + 1) * steps_per_epoch, val_losses, "o-", label="val (EMA)")
+        ax.plot(np.arange(1, len(val_losses) + 1) * steps_per_epoch * val_every, val_losses, "o-", label="val (EMA)")
     ax.set_xlabel("step")
     ax.set_ylabel("DSM loss  E||std s + z||^2")
     ax.set_yscale("log")
@@ -208,7 +210,7 @@ def train(cfg: TrainConfig, data: gds.GraspDataset, val: gds.GraspDataset | None
                          "step": step, "epoch": epoch, "in_epoch": in_epoch, "train_losses": train_losses,
                          "val_losses": val_losses,
                          "train_config": {k: str(v) for k, v in asdict(cfg).items() if k != "model"}}, ckpt_path)
-        save_loss_plot(train_losses, val_losses, steps_per_epoch, out / "loss.png")
+        save_loss_plot(train_losses, val_losses, steps_per_epoch, out / "loss.png", cfg.val_every)
 
     t_start = time.monotonic()
     steps_run = 0
@@ -247,7 +249,7 @@ def train(cfg: TrainConfig, data: gds.GraspDataset, val: gds.GraspDataset | None
         if in_epoch >= steps_per_epoch:
             epoch += 1
             in_epoch = 0
-            if va is not None:
+            if va is not None and epoch % max(cfg.val_every, 1) == 0:
                 val_losses.append(evaluate(ema, va, cfg.seed))
                 if cfg.progress:
                     bar.write(f"epoch {epoch}: val DSM loss (EMA) {val_losses[-1]:.4f}")
@@ -272,6 +274,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this wall time")
     p.add_argument("--max-steps", type=int, help="stop (with a checkpoint) at this total step count")
     p.add_argument("--checkpoint-every", type=int, default=500, help="steps between checkpoints")
+    p.add_argument("--val-every", type=int, default=1, help="epochs between validation losses")
     p.add_argument("--joint-encoding", default="raw", choices=("raw", "sincos"))
     p.add_argument("--no-resume", action="store_true", help="start afresh even if OUT/last.pt exists")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
@@ -286,7 +289,7 @@ def main(argv: list[str] | None = None) -> TrainResult:
     val = gds.load(a.val) if a.val else None
     cfg = TrainConfig(out=a.out, epochs=a.epochs, batch_size=a.batch_size, lr=a.lr, ema=a.ema, seed=a.seed,
                       device=a.device, max_minutes=a.max_minutes, max_steps=a.max_steps,
-                      checkpoint_every=a.checkpoint_every, resume=not a.no_resume,
+                      checkpoint_every=a.checkpoint_every, val_every=a.val_every, resume=not a.no_resume,
                       model=ScoreNetConfig(joint_encoding=a.joint_encoding))
     res = train(cfg, data, val)
     print(f"step {res.step}, epoch {res.epoch}, last train loss {res.train_losses[-1] if res.train_losses else float('nan'):.4f}"
