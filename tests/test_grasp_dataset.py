@@ -114,3 +114,10 @@ def test_interleave_categories_covers_every_category_first():
     names = ["a_0", "a_1", "a_2", "b_0", "c_0", "c_1"]
     out = interleave_categories(names, lambda n: n.split("_")[0])
     assert out[:3] == ["a_0", "b_0", "c_0"] and sorted(out) == sorted(names)
+
+
+def test_an_object_that_fails_is_recorded_not_fatal(tmp_path):
+    from graspgf_drake.grasps.synthesize import SynthesisSettings, run
+    w = run(["no_such_object"], tmp_path / "g.npz", tmp_path / "cache", SynthesisSettings(), quiet=True)
+    entry = w.progress["objects"]["no_such_object"]
+    assert entry["n_kept"] == 0 and "unknown object" in entry["error"]

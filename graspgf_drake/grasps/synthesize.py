@@ -81,6 +81,13 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
     lib = ObjectLibrary(cache_dir=cache_dir)
     obj = lib.get(name)
     mesh = trimesh.load(obj.mesh_path, force="mesh", process=False)
+    note = ""
+    if not mesh.is_watertight:
+        # The optimiser's signed-distance grid needs inside/outside; 20 YCB meshes are open. Their
+        # convex hull guides the optimisation, and the lift test on the real collision geometry
+        # (coacd pieces) still decides.
+        mesh = mesh.convex_hull
+        note = "optimised on the convex hull (mesh not watertight)"
     # A per-object seed that does not depend on the process (str hash() is salted per process).
     seed = settings.seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(name))
     cands = synthesize_grasps(mesh, table_z=-obj.rest_height, n_candidates=settings.candidates,
@@ -108,7 +115,17 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
                            indices=ids or None, n_show=max(len(ids), 1))
     return {"name": name, "kept": kept, "n_candidates": settings.candidates, "n_tested": tested,
             "n_verified": len(verified), "t_optimise": t_opt, "t_total": time.perf_counter() - t0,
-            "object_pose": object_rest_pose(obj), "cloud": obj.cloud}
+            "object_pose": object_rest_pose(obj), "cloud": obj.cloud, "note": note}
+
+
+def process_object_safely(name: str, cache_dir: str, settings: SynthesisSettings) -> dict:
+    """process_object, but an object that cannot be processed is recorded (with why), not fatal."""
+    t0 = time.perf_counter()
+    try:
+        return process_object(name, cache_dir, settings)
+    except Exception as e:  # noqa: BLE001 - one bad mesh must not end a multi-hour run
+        return {"name": name, "kept": [], "n_candidates": 0, "n_tested": 0, "n_verified": 0, "t_optimise": 0.0,
+                "t_total": time.perf_counter() - t0, "error": f"{type(e).__name__}: {e}"}
 
 
 class SplitWriter:
@@ -138,6 +155,9 @@ class SplitWriter:
             self.ds = self.ds.extend(part)
             dsio.save(self.ds, self.out)
         stats = {k: result[k] for k in ("n_candidates", "n_tested", "n_verified", "t_optimise", "t_total")}
+        for k in ("note", "error"):
+            if result.get(k):
+                stats[k] = result[k]
         self.progress["objects"][result["name"]] = {"n_kept": len(kept), **stats}
         atomic_write_text(self.progress_path, json.dumps(self.progress, indent=1))
 
@@ -168,7 +188,7 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
     bar.set_postfix(verified=len(writer.ds))
     t0 = time.perf_counter()
     if workers <= 1:
-        results = (process_object(n, str(cache_dir), settings) for n in todo)
+        results = (process_object_safely(n, str(cache_dir), settings) for n in todo)
         pool = None
     else:
         import multiprocessing as mp
@@ -179,6 +199,8 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
             writer.add(r)
             bar.update(1)
             bar.set_postfix(verified=len(writer.ds), last=f"{r['name']}:{len(r['kept'])}/{r['n_tested']}")
+            if r.get("error"):
+                bar.write(f"{r['name']}: skipped ({r['error']})")
     finally:
         if pool is not None:
             pool.terminate()
@@ -190,7 +212,7 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
 
 
 def _worker(args):
-    return process_object(*args)
+    return process_object_safely(*args)
 
 
 def summary_text(writer: SplitWriter, elapsed: float, workers: int) -> str:
@@ -199,9 +221,10 @@ def summary_text(writer: SplitWriter, elapsed: float, workers: int) -> str:
     tested = sum(o.get("n_tested", 0) for o in objs)
     verified = sum(o.get("n_verified", 0) for o in objs)
     per_obj = np.bincount([o["n_kept"] for o in objs], minlength=6) if objs else np.zeros(6, int)
+    skipped = sum(1 for o in objs if o.get("error"))
     cpu_min = max(elapsed * workers / 60.0, 1e-9)
     return (f"{len(writer.ds)} grasps over {int(np.sum(per_obj[1:]))} objects ({len(writer.progress['objects'])} "
-            f"processed) in {elapsed:.0f} s; candidates {cand}, lift-tested {tested}, verified {verified} "
+            f"processed, {skipped} skipped with an error) in {elapsed:.0f} s; candidates {cand}, lift-tested {tested}, verified {verified} "
             f"(pass rate {verified / max(tested, 1):.1%}); {cand / max(elapsed / 60, 1e-9):.1f} candidates/min; "
             f"{verified / cpu_min:.2f} verified/CPU-min this run; grasps per object histogram {per_obj.tolist()}")
 

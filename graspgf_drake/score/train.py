@@ -204,12 +204,12 @@ def train(cfg: TrainConfig, data: gds.GraspDataset, val: gds.GraspDataset | None
     va = _Tensors(val, cfg.model, device) if val is not None and len(val) else None
     steps_per_epoch = math.ceil(len(tr) / cfg.batch_size)
 
-    def checkpoint() -> None:
+    def checkpoint(path: Path = ckpt_path) -> None:
         save_checkpoint({"config": cfg.model.to_dict(), "model": model.state_dict(), "ema": ema.state_dict(),
                          "optimizer": opt.state_dict(), "generator": gen.get_state(), "rng": _rng_state(),
                          "step": step, "epoch": epoch, "in_epoch": in_epoch, "train_losses": train_losses,
                          "val_losses": val_losses,
-                         "train_config": {k: str(v) for k, v in asdict(cfg).items() if k != "model"}}, ckpt_path)
+                         "train_config": {k: str(v) for k, v in asdict(cfg).items() if k != "model"}}, path)
         save_loss_plot(train_losses, val_losses, steps_per_epoch, out / "loss.png", cfg.val_every)
 
     t_start = time.monotonic()
@@ -251,6 +251,8 @@ def train(cfg: TrainConfig, data: gds.GraspDataset, val: gds.GraspDataset | None
             in_epoch = 0
             if va is not None and epoch % max(cfg.val_every, 1) == 0:
                 val_losses.append(evaluate(ema, va, cfg.seed))
+                if val_losses[-1] <= min(val_losses):
+                    checkpoint(out / "best.pt")  # lowest validation loss so far (small data sets overfit)
                 if cfg.progress:
                     bar.write(f"epoch {epoch}: val DSM loss (EMA) {val_losses[-1]:.4f}")
     bar.close()
