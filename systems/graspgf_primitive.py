@@ -21,9 +21,13 @@ from systems.policy_system import PolicySystem
 
 
 class GraspGFPrimitivePolicy:
-    def __init__(self, model, t: float = PRIMITIVE_T, jit: bool = True):
+    """a^p as the action. ``start_step`` > 0 holds the fingers until that tick: a fixed "when" in
+    place of the residual policy's learned one (an ablation; the paper's "w/o RL" is start_step=0)."""
+
+    def __init__(self, model, t: float = PRIMITIVE_T, jit: bool = True, start_step: int = 0):
         self.model = model
         self.primitive = PrimitivePolicy(model, t=t, jit=jit)
+        self.start_step = start_step
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", **kwargs) -> "GraspGFPrimitivePolicy":
@@ -39,6 +43,8 @@ class GraspGFPrimitivePolicy:
         return np.asarray(a, dtype=float).reshape(-1)
 
     def __call__(self, obs: Observation) -> np.ndarray:
+        if obs.step < self.start_step:
+            return np.zeros(len(obs.joints))
         return self.primitive_action(obs)
 
     def batch(self, joints: np.ndarray, clouds: np.ndarray, wrist_poses: np.ndarray) -> np.ndarray:

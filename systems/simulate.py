@@ -7,9 +7,10 @@
 The wrist follows a sampled human-like trajectory that ends at a verified grasp of the object
 (from ``--grasps``; generated for the object on first use if the file lacks it), the finger policy
 closes the hand, then the paper's lift test decides success. Policies: ``primitive`` (the GraspGF
-score network alone, a^p as the action, from ``--checkpoint``), ``scripted`` (straight-line close
-to the grasp's joints over the last k ticks: a privileged baseline), ``auto`` (primitive when a
-checkpoint exists, else scripted).
+score network alone, a^p as the action every tick, from ``--checkpoint``: the paper's "w/o RL"),
+``primitive_timed`` (a^p over the last 25 ticks only: GraspGF's "how" with a fixed "when", until
+the residual policy exists), ``scripted`` (straight-line close to the grasp's joints over the last
+25 ticks: a privileged baseline), ``auto`` (primitive when a checkpoint exists, else scripted).
 """
 
 from __future__ import annotations
@@ -43,13 +44,10 @@ def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
 
 
 def make_policy(kind: str, checkpoint: Path):
-    from graspgf_drake.task.scripted import CloseToJoints
+    from graspgf_drake.task.evaluate import make_policy as make
     if kind == "auto":
         kind = "primitive" if checkpoint.exists() else "scripted"
-    if kind == "primitive":
-        from systems.graspgf_primitive import GraspGFPrimitivePolicy
-        return kind, GraspGFPrimitivePolicy.from_checkpoint(checkpoint)
-    return kind, CloseToJoints(close_steps=25)
+    return kind, make(kind, checkpoint)
 
 
 def main(argv=None) -> int:
@@ -59,7 +57,7 @@ def main(argv=None) -> int:
     ap.add_argument("--object", default=DEFAULT_OBJECT, help=f"object name (default {DEFAULT_OBJECT})")
     ap.add_argument("--seed", type=int, default=0, help="episode seed (trajectory, placement, grasp)")
     ap.add_argument("--grasps", type=Path, default=DEFAULT_GRASPS, help="grasp data set .npz")
-    ap.add_argument("--policy", choices=("auto", "primitive", "scripted"), default="auto")
+    ap.add_argument("--policy", choices=("auto", "primitive", "primitive_timed", "scripted"), default="auto")
     ap.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="GraspGF checkpoint")
     ap.add_argument("--patterns", choices=("train", "test"), default="test", help="trajectory pattern split")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))

@@ -52,14 +52,21 @@ def summarise(results: list, wall: float) -> EvalSummary:
                        float(np.nanstd(p)), float(t.std()), float(rot.std()), wall)
 
 
-def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25):
+POLICIES = ("scripted", "primitive", "primitive_timed")
+
+
+def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, horizon: int = 50):
+    """``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
+    ``primitive``: a^p every tick (paper's "w/o RL"); ``primitive_timed``: a^p over the last
+    ``close_steps`` ticks only (GraspGF's "how" with a fixed "when")."""
     from graspgf_drake.task.scripted import CloseToJoints
     if kind == "scripted":
-        return CloseToJoints(close_steps=close_steps)
-    if kind == "primitive":
+        return CloseToJoints(close_steps=close_steps, horizon=horizon)
+    if kind in ("primitive", "primitive_timed"):
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
-        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint)
-    raise ValueError(f"unknown policy {kind!r}; expected 'scripted' or 'primitive'")
+        start = horizon - close_steps if kind == "primitive_timed" else 0
+        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint, start_step=start)
+    raise ValueError(f"unknown policy {kind!r}; expected one of {POLICIES}")
 
 
 def evaluate(dataset: dsio.GraspDataset, objects: dict, policy, episodes: int, seed: int = 0,
@@ -101,12 +108,13 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--grasps", type=Path, required=True, help="verified grasp set of the split to evaluate")
-    ap.add_argument("--policy", choices=("scripted", "primitive"), default="scripted")
+    ap.add_argument("--policy", choices=POLICIES, default="scripted")
     ap.add_argument("--checkpoint", type=Path, default=Path("checkpoints/graspgf_primitive.pt"))
     ap.add_argument("--episodes", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--patterns", choices=("train", "test"), default="test")
-    ap.add_argument("--close-steps", type=int, default=25, help="scripted: close over the last K ticks")
+    ap.add_argument("--close-steps", type=int, default=25,
+                    help="scripted / primitive_timed: act over the last K ticks")
     ap.add_argument("--no-collision-approach", action="store_true",
                     help="hand-object collision off until the lift test (upper reference)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
