@@ -121,3 +121,4 @@ def test_an_object_that_fails_is_recorded_not_fatal(tmp_path):
     w = run(["no_such_object"], tmp_path / "g.npz", tmp_path / "cache", SynthesisSettings(), quiet=True)
     entry = w.progress["objects"]["no_such_object"]
     assert entry["n_kept"] == 0 and "unknown object" in entry["error"]
+    assert not SplitWriter(tmp_path / "g.npz").done("no_such_object")  # retried by a rerun

@@ -154,10 +154,16 @@ def sample_initial_poses(hand: HandKinematics, mesh: trimesh.Trimesh, table_z: f
         found += int(ok.sum())
         if found >= n:
             break
-    if found < n:
-        raise RuntimeError(f"only {found} of {n} reachable start poses in {cfg.max_init_rounds} rounds: is the "
+    if found == 0:
+        raise RuntimeError(f"no reachable start pose in {cfg.max_init_rounds} rounds: is the "
                            f"object above the table (table_z={table_z}, mesh z range {mesh.bounds[:, 2]})?")
-    return (np.concatenate(keep_pos)[:n], np.concatenate(keep_rot)[:n], np.concatenate(keep_q)[:n])
+    pos, rot, q = np.concatenate(keep_pos), np.concatenate(keep_rot), np.concatenate(keep_q)
+    if found < n:
+        # Flat objects leave few collision-free approaches: repeat the ones found (the annealed
+        # noisy optimisation spreads the copies) rather than give up on the object.
+        pick = np.concatenate([np.arange(found), rng.integers(0, found, n - found)])
+        pos, rot, q = pos[pick], rot[pick], q[pick]
+    return pos[:n], rot[:n], q[:n]
 
 
 # ----------------------------------------------------------------------------------------------

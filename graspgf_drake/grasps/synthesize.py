@@ -10,7 +10,8 @@ most diverse ones are kept (greedy farthest-point selection in joint + wrist pos
 Resumable: after each object the data set file is rewritten atomically together with a
 ``<out>.progress.json`` listing the objects already processed (with zero grasps too), so killing
 the run at any moment loses at most the object in flight and never leaves a torn file; rerunning
-the same command continues where it stopped.
+the same command continues where it stopped. An object that raised (a mesh the optimiser cannot
+use) is recorded with the error and skipped, and tried again by the next rerun.
 """
 
 from __future__ import annotations
@@ -142,7 +143,9 @@ class SplitWriter:
             self.progress["objects"].setdefault(str(name), {"n_kept": int(len(self.ds.grasps_of(name)))})
 
     def done(self, name: str) -> bool:
-        return name in self.progress["objects"]
+        """Processed already; an object that failed with an error is tried again on a rerun."""
+        entry = self.progress["objects"].get(name)
+        return entry is not None and not entry.get("error")
 
     def add(self, result: dict) -> None:
         kept = result["kept"]
