@@ -10,7 +10,10 @@ closes the hand, then the paper's lift test decides success. Policies: ``primiti
 score network alone, a^p as the action every tick, from ``--checkpoint``: the paper's "w/o RL"),
 ``primitive_timed`` (a^p over the last 25 ticks only: GraspGF's "how" with a fixed "when", until
 the residual policy exists), ``scripted`` (straight-line close to the grasp's joints over the last
-25 ticks: a privileged baseline), ``auto`` (primitive when a checkpoint exists, else scripted).
+25 ticks: a privileged baseline), ``auto`` (the default: primitive_timed when a checkpoint exists,
+else scripted). Until the residual policy exists, ``auto`` gates a^p in time because a^p from the
+first tick closes the fingers during the approach and knocks most objects over (measured success
+of ``primitive`` 3-10 %, of ``primitive_timed`` 33-40 %; see the README).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from graspgf_drake.grasps import dataset as dsio
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_GRASPS = REPO / "data" / "grasps" / "demo.npz"
 DEFAULT_CHECKPOINT = REPO / "checkpoints" / "graspgf_primitive.pt"
-DEFAULT_OBJECT = "cylinder_000"
+DEFAULT_OBJECT = "cylinder_002"  # 5 x 8 cm, 74 g: easy, and stands up well
 
 
 def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
@@ -45,8 +48,8 @@ def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
 
 def make_policy(kind: str, checkpoint: Path):
     from graspgf_drake.task.evaluate import make_policy as make
-    if kind == "auto":
-        kind = "primitive" if checkpoint.exists() else "scripted"
+    if kind == "auto":  # no residual policy yet: a^p with a fixed "when" (see the module docstring)
+        kind = "primitive_timed" if checkpoint.exists() else "scripted"
     return kind, make(kind, checkpoint)
 
 
