@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
@@ -40,7 +39,7 @@ from graspgf_drake.task.observation import split_finger_state
 from systems import lcm_messages as lm
 from systems.deploy_supervisor import DeploySupervisor, EpisodePolicy, LifecycleConfig, _SUBSCRIBED
 from systems.finger_controller import FingerTargetIntegrator
-from systems.lcm_interface import GatedLcmPublisher, add_subscribers, pump_until
+from systems.lcm_interface import GatedLcmPublisher, add_subscribers, open_lcm, pump_until
 from systems.policy_system import FingerPolicy, PolicySystem
 from systems.safety import SafetyConfig
 
@@ -183,8 +182,6 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    if args.lcm_url.startswith("udpm"):
-        raise SystemExit("refusing a multicast udpm:// LCM URL; use memq:// or a loopback-only provider")
     from graspgf_drake.scenario import load_scenario
     from systems.lcm_interface import LcmRecorder
 
@@ -195,7 +192,7 @@ def main(argv=None) -> int:
     if goal is not None and goal.shape != (18,):
         raise SystemExit(f"--goal-joints needs 18 values, got {goal.size}")
     policy = default_policy(goal, args.close_steps)
-    lcm = DrakeLcm(args.lcm_url)
+    lcm = open_lcm(args.lcm_url)
     recorder = LcmRecorder(lcm, args.log) if args.log else None
     if args.with_hardware_sim:
         from systems.loopback import Loopback

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.lcm import DrakeLcm
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
@@ -404,13 +403,11 @@ def main(argv=None) -> int:
 
     from graspgf_drake.objects import ObjectLibrary
     from graspgf_drake.scenario import load_scenario
-    from systems.lcm_interface import LcmRecorder, replay_log
+    from systems.lcm_interface import LcmRecorder, open_lcm, replay_log
 
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    if args.lcm_url.startswith("udpm"):
-        raise SystemExit("refusing a multicast udpm:// LCM URL; use memq:// or a loopback-only provider")
-    lcm = DrakeLcm(args.lcm_url)
+    lcm = open_lcm(args.lcm_url)
     if args.replay:
         n = replay_log(args.replay, lcm, speed=args.realtime)
         log.info("replayed %d messages from %s", n, args.replay)

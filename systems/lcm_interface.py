@@ -24,6 +24,13 @@ from systems import lcm_messages as lm
 log = logging.getLogger("graspgf.lcm")
 
 
+
+def open_lcm(url: str) -> DrakeLcm:
+    """A DrakeLcm for ``url``, refusing multicast ``udpm://`` (traffic must stay on this machine)."""
+    if url.startswith("udpm"):
+        raise SystemExit("refusing a multicast udpm:// LCM URL; use memq:// or a loopback-only provider")
+    return DrakeLcm(url)
+
 class GatedLcmPublisher(LeafSystem):
     """Publishes its ``message`` input on ``channel`` every ``period`` (at ``offset``) unless it is None."""
 
