@@ -238,7 +238,6 @@ class Station:
     wrist_command: LeafSystem
     finger_position_indices: np.ndarray  # FINGER_JOINTS -> plant positions
     finger_velocity_indices: np.ndarray
-    actuated_position_indices: np.ndarray  # ACTUATED_JOINTS -> plant positions
     object_body_index: int | None
 
     def plant_context(self, root_context):
@@ -298,13 +297,9 @@ class Station:
         return self.plant.GetPositions(self.plant_context(root_context))[self.finger_position_indices]
 
 
-def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
-                  builder: DiagramBuilder | None = None) -> Station:
-    """Build the station Diagram for ``scenario`` with optional ``obj`` (an ObjectAsset).
-
-    With ``builder`` given, the station's systems are added to it unexported (for callers composing
-    a larger Diagram); otherwise a standalone Diagram with the documented ports is returned.
-    """
+def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) -> Station:
+    """Build the station Diagram for ``scenario`` with optional ``obj`` (an ObjectAsset); add
+    ``Station.diagram`` to a larger Diagram as one subsystem (systems/grasp_diagram.py does)."""
     scenario.validate()
     b = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
@@ -387,9 +382,5 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None,
     b.ExportOutput(plant.get_state_output_port(), "plant_state")
     diagram = b.Build()
     diagram.set_name("grasp_station")
-    if builder is not None:
-        builder.AddNamedSystem("station", diagram)
-    act_pos_idx = np.array([plant.GetJointByName(n, hand).position_start() for n in hd.ACTUATED_JOINTS])
     return Station(diagram, plant, scene_graph, scenario, hand, object_instance, wrist_instance, wrist_command,
-                   finger_pos_idx, finger_vel_idx, act_pos_idx, None if object_body_index is None
-                   else int(object_body_index))
+                   finger_pos_idx, finger_vel_idx, None if object_body_index is None else int(object_body_index))
