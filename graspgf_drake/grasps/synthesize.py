@@ -27,6 +27,7 @@ import numpy as np
 
 from graspgf_drake.atomic_file import atomic_write_text
 from graspgf_drake.grasps import dataset as dsio
+from graspgf_drake.trajectories.quaternion import angle_between
 
 DEFAULT_CACHE = Path(".cache/objects")
 
@@ -42,17 +43,12 @@ class SynthesisSettings:
     plot_dir: str | None = None  # energy curves + contact sheet of the verified grasps, per object
 
 
-def quat_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    d = np.abs(np.sum(q1 * q2, axis=-1)).clip(0, 1)
-    return 2 * np.arccos(d)
-
-
 def grasp_distance(a: dict, b: dict) -> float:
     """Diversity metric: normalised joints L2 + wrist position / 5 cm + wrist rotation angle / 0.5 rad."""
     from graspgf_drake import hand_description as hd
     dj = np.linalg.norm(hd.normalise_joints(a["joints"]) - hd.normalise_joints(b["joints"]))
     dp = np.linalg.norm(a["wrist_pos"] - b["wrist_pos"]) / 0.05
-    dr = float(quat_angle(a["wrist_quat"], b["wrist_quat"])) / 0.5
+    dr = float(angle_between(a["wrist_quat"], b["wrist_quat"])) / 0.5
     return float(dj + dp + dr)
 
 
