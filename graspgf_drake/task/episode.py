@@ -20,6 +20,7 @@ from graspgf_drake import hand_description as hd
 from graspgf_drake.scenario import Scenario
 from graspgf_drake.station import vector_to_pose
 from graspgf_drake.task.observation import Observation, make_observation
+from graspgf_drake.trajectories.sampling import lift_trajectory
 from systems.finger_controller import check_action
 from systems.grasp_diagram import build_grasp_diagram
 
@@ -69,13 +70,11 @@ class EpisodeResult:
 def lift_poses(final_pose: np.ndarray, dt: float, close_time: float = 0.25, lift_height: float = 0.2,
                lift_time: float = 0.75, hold_time: float = 0.25) -> np.ndarray:
     """Wrist poses at ticks for the lift: hold while the fingers close, rise (min-jerk), hold."""
-    n_close, n_lift, n_hold = (int(round(x / dt)) for x in (close_time, lift_time, hold_time))
-    s = np.linspace(0.0, 1.0, n_lift + 1)[1:]
-    rise = lift_height * (10 * s**3 - 15 * s**4 + 6 * s**5)
-    poses = np.repeat(final_pose[None], 1 + n_close + n_lift + n_hold, axis=0).astype(float)
-    poses[1 + n_close:1 + n_close + n_lift, 2] += rise
-    poses[1 + n_close + n_lift:, 2] += lift_height
-    return poses
+    n_close, n_hold = (int(round(x / dt)) for x in (close_time, hold_time))
+    final_pose = np.asarray(final_pose, dtype=float)
+    rise = lift_trajectory(final_pose, lift_height=lift_height, duration=lift_time, dt=dt)
+    return np.vstack([np.repeat(final_pose[None], 1 + n_close, axis=0), rise[1:],
+                      np.repeat(rise[-1:], n_hold, axis=0)])
 
 
 class GraspEpisode:
