@@ -26,7 +26,8 @@ def test_roundtrip(tmp_path):
     p = dsio.save(ds, tmp_path / "g.npz")
     back = dsio.load(p)
     np.testing.assert_array_equal(back.joints, ds.joints)
-    np.testing.assert_array_equal(back.clouds, ds.clouds)
+    np.testing.assert_allclose(back.clouds, ds.clouds, atol=1e-3 * np.abs(ds.clouds).max())  # stored as float16
+    assert back.clouds.dtype == np.float32
     assert list(back.object_names) == ["obj_0", "obj_1"]
     np.testing.assert_allclose(np.load(p)["joints_normalised"], hd.normalise_joints(ds.joints))
     assert list(back.grasps_of("obj_1")) == [1, 3]

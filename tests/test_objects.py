@@ -152,6 +152,17 @@ def test_bad_meshes_raise_mesh_error_naming_file_and_reason(tmp_path, case, reas
         assert not (tmp_path / "cache" / f"folder_{path.stem}").exists()
 
 
+def test_latin1_obj_loads_without_optional_decoders(tmp_path):
+    """A valid OBJ with a Latin-1 comment (not UTF-8) loads; no charset detector is needed."""
+    path = tmp_path / "caf\u00e9.obj"
+    box = trimesh.creation.box(extents=[0.05, 0.06, 0.08])
+    body = "".join(f"v {a} {b} {c}\n" for a, b, c in box.vertices)
+    body += "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in box.faces)
+    path.write_bytes("# mod\u00e8le fa\u00e7ade\n".encode("latin-1") + body.encode("ascii"))
+    mesh = load_mesh_file(path)
+    assert len(mesh.faces) == 12 and np.allclose(mesh.extents, [0.05, 0.06, 0.08])
+
+
 def test_from_folder_builds_user_meshes(tmp_path):
     folder = tmp_path / "meshes"
     (folder / "jar").mkdir(parents=True)

@@ -138,7 +138,8 @@ def save(ds: GraspDataset, path: str | Path) -> Path:
         np.savez_compressed(
             f, format_version=np.int64(FORMAT_VERSION), joints=ds.joints, joints_normalised=ds.joints_normalised,
             wrist_pos=ds.wrist_pos, wrist_quat=ds.wrist_quat, object_index=ds.object_index,
-            object_names=ds.object_names, object_pose=ds.object_pose, clouds=ds.clouds)
+            object_names=ds.object_names, object_pose=ds.object_pose,
+            clouds=ds.clouds.astype(np.float16))  # +-3e-5 m at 10 cm: half the size, well below the cloud's spacing
     return path
 
 
@@ -166,6 +167,6 @@ def load(path: str | Path) -> GraspDataset:
                 raise DatasetError(f"{path}: field '{key}' has dtype {z[key].dtype}, expected kind '{kind}'")
         try:
             return GraspDataset(z["joints"], z["wrist_pos"], z["wrist_quat"], z["object_index"], z["object_names"],
-                                z["object_pose"], z["clouds"])
+                                z["object_pose"], z["clouds"].astype(np.float32))
         except DatasetError as e:
             raise DatasetError(f"{path}: {e}") from e

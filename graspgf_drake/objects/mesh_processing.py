@@ -4,6 +4,7 @@ Every failure raises `MeshError(path, reason)` so a bad file in a user folder is
 """
 from __future__ import annotations
 
+import io
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,12 +42,33 @@ def load_mesh_file(path: Path | str) -> trimesh.Trimesh:
     if path.stat().st_size == 0:
         raise MeshError(path, "cannot read: empty file")
     try:
-        loaded = trimesh.load(str(path), force="mesh", process=False)
+        loaded = _load_with_trimesh(path)
     except Exception as exc:  # trimesh raises many types for unparsable files
         raise MeshError(path, f"cannot read: {type(exc).__name__}: {exc}") from exc
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(path, f"cannot read: loader returned {type(loaded).__name__}, not a triangle mesh")
     return check_mesh(loaded, path)
+
+
+TEXT_FORMATS = (".obj", ".off")  # plain-text formats whose bytes we decode ourselves
+
+
+def _load_with_trimesh(path: Path):
+    """trimesh.load, with text formats decoded here (UTF-8, else Latin-1, which maps every byte).
+
+    trimesh falls back to the optional `charset_normalizer` package when a text mesh is not
+    UTF-8; decoding first keeps a Latin-1 or garbage file's error ("no faces") the same on every
+    machine instead of a missing-module message.
+    """
+    suffix = path.suffix.lower()
+    if suffix not in TEXT_FORMATS:
+        return trimesh.load(str(path), force="mesh", process=False)
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    return trimesh.load(io.BytesIO(text.encode("utf-8")), file_type=suffix[1:], force="mesh", process=False)
 
 
 def check_mesh(mesh: trimesh.Trimesh, path: Path | str) -> trimesh.Trimesh:
