@@ -17,7 +17,7 @@ import numpy as np
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.grasps.dataset import load
-from systems.finger_controller import ACTION_SCALE
+from graspgf_drake.task.action import ACTION_SCALE
 
 
 def closing_action(goal: np.ndarray, joints_normalised: np.ndarray, step: int) -> np.ndarray:
@@ -65,7 +65,7 @@ def main() -> None:
     ap.add_argument("--cache-dir", default=".cache/objects")
     args = ap.parse_args()
     from graspgf_drake.objects import ObjectLibrary
-    from graspgf_drake.task.env import GraspEnv, make_env_fn
+    from systems.grasp_env import GraspEnv, make_env_fn
     ds = load(args.grasps)
     names = [str(n) for n in ds.object_names[:args.objects]]
     lib = ObjectLibrary(cache_dir=args.cache_dir)

@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake import hand_description as hd
-from graspgf_drake.grasps.verify import cloud_in_world, grasp_world_pose, object_rest_pose
+from graspgf_drake.poses import cloud_in_world, grasp_world_pose, object_rest_pose
 from graspgf_drake.objects import ObjectLibrary
 from graspgf_drake.scenario import load_scenario
-from graspgf_drake.task.episode import EpisodeSpec, GraspEpisode
+from graspgf_drake.task.spec import EpisodeSpec
+from systems.episode import GraspEpisode
 
 
 def time_steps(ep: GraspEpisode, spec: EpisodeSpec, action: np.ndarray, steps: int) -> tuple[float, int]:

@@ -185,6 +185,8 @@ JOINT_BY_NAME = {j.name: j for j in JOINTS}
 FINGER_JOINTS = tuple(j.name for j in JOINTS if j.name != PREFIX + "palm_mount")
 #: The 18 actuated joints: the agent's action and J in the paper, in this order everywhere.
 ACTUATED_JOINTS = tuple(j.name for j in JOINTS if j.actuated)
+# The station's ``finger_state`` port: FINGER_JOINTS positions, then their velocities.
+FINGER_STATE_SIZE = 2 * len(FINGER_JOINTS)
 #: The 4 under-actuated distal joints J1 (J^u), each coupled to its J2 with gear ratio 1.
 UNDERACTUATED_JOINTS = tuple(PREFIX + f + "J1" for f in FINGERS)
 COUPLED_PAIRS = tuple((PREFIX + f + "J1", PREFIX + f + "J2") for f in FINGERS)
@@ -199,15 +201,13 @@ UNDERACTUATED_UPPER = np.array([JOINT_BY_NAME[n].upper for n in UNDERACTUATED_JO
 # Coulomb friction of the hand's collision geometry (rubber-like finger pads).
 HAND_FRICTION = 1.0
 
-# Finger PD gains (N m/rad, N m s/rad) for every actuated joint.
-FINGER_KP = 4.0
-FINGER_KD = 0.08
-
 # Joints that close by LIFT_CLOSE_DELTA in the lift test (the paper: "part of the joints of each
 # finger close by 0.1 rad"): the flexion joints J3 and J2 of each finger and THJ4, THJ2, THJ1.
 LIFT_CLOSE_JOINTS = tuple(PREFIX + f + j for f in FINGERS for j in ("J3", "J2")) + tuple(
     PREFIX + "TH" + j for j in ("J4", "J2", "J1"))
 LIFT_CLOSE_DELTA = 0.1
+# 1.0 for each actuated joint (ACTUATED_JOINTS order) that closes in the lift test, else 0.0.
+LIFT_CLOSE_MASK = np.array([n in LIFT_CLOSE_JOINTS for n in ACTUATED_JOINTS], dtype=float)
 
 # Self-collision: links that touch by design are filtered. Within a finger all links are
 # filtered; the palm is filtered against knuckles, proximals, the LF metacarpal and the thumb

@@ -12,12 +12,8 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 from graspgf_drake import hand_description as hd
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
-MODELS_DIR = REPO_ROOT / "models" / "sdf"
-SHADOW_HAND_SDF = MODELS_DIR / "shadow_hand.sdf"
-TABLE_SDF = MODELS_DIR / "table.sdf"
-UR10E_SDF = MODELS_DIR / "ur10e.sdf"
+from graspgf_drake.arm import ur10e_description
+from graspgf_drake.model_paths import MODELS_DIR, SHADOW_HAND_SDF, TABLE_SDF, UR10E_SDF  # noqa: F401
 
 
 def _f(*v: float) -> str:
@@ -132,13 +128,9 @@ def write_all(out_dir: Path = MODELS_DIR) -> list[Path]:
     for path, text in ((out_dir / SHADOW_HAND_SDF.name, shadow_hand_sdf()), (out_dir / TABLE_SDF.name, table_sdf())):
         path.write_text(text)
         written.append(path)
-    try:  # The UR10e model is written by its own module (DH parameters live there).
-        from graspgf_drake.arm import ur10e_description
-        path = out_dir / UR10E_SDF.name
-        path.write_text(ur10e_description.ur10e_sdf())
-        written.append(path)
-    except ImportError:
-        pass
+    path = out_dir / UR10E_SDF.name  # the UR10e's SDF text is built from its DH table in its own module
+    path.write_text(ur10e_description.ur10e_sdf())
+    written.append(path)
     return written
 
 

@@ -39,3 +39,22 @@ def rotation_angle(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
 
 pose_to_vector = pose_from_rigid_transform
 vector_to_pose = as_rigid_transform
+
+
+def object_rest_pose(obj, xy=(0.0, 0.0), yaw: float = 0.0) -> np.ndarray:
+    """The object's resting pose on the table (its stable pose turned by ``yaw`` about z, moved by ``xy``)."""
+    X = RigidTransform(RotationMatrix.MakeZRotation(yaw), [xy[0], xy[1], obj.rest_height])
+    return pose_to_vector(X)
+
+
+def grasp_world_pose(object_pose: np.ndarray, wrist_pos_O: np.ndarray, wrist_quat_O: np.ndarray) -> np.ndarray:
+    """The wrist pose in W of a grasp stored in the object frame O, for the object at ``object_pose``."""
+    X_WO = vector_to_pose(object_pose)
+    X_OH = vector_to_pose(np.concatenate([wrist_pos_O, wrist_quat_O]))
+    return pose_to_vector(X_WO @ X_OH)
+
+
+def cloud_in_world(object_pose: np.ndarray, cloud_O: np.ndarray) -> np.ndarray:
+    """Object points from O into W."""
+    X = vector_to_pose(object_pose)
+    return cloud_O @ X.rotation().matrix().T + X.translation()

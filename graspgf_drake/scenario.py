@@ -2,7 +2,7 @@
 
 Modelled on drake's ``examples/hardware_sim`` and manipulation's ``MakeHardwareStation``: one
 dataclass says what to build (variant, plant settings, gains, where things are), YAML files in
-``scenarios/`` pick values, and the builder in :mod:`graspgf_drake.station` reads nothing else.
+``scenarios/`` pick values, and the builder in :mod:`systems.station` reads nothing else.
 (No ``from __future__ import annotations`` here: drake's yaml loader needs real type objects.)
 """
 
@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from graspgf_drake.task.config import TaskConfig
 
 VARIANTS = ("floating_wrist", "ur10e")
 ARM_COMMANDS = ("wrist_pose", "joint_position")
@@ -56,8 +58,8 @@ class Scenario:
     # PD's desired velocity is the finite difference of successive samples.
     arm_command: str = "wrist_pose"
     arm_command_period: float = 0.005
-    # Friction of hand and objects (the table's is in its SDF).
-    friction: float = 0.8
+    # The task on top of the station: horizon, lift test, sampling, reward.
+    task: TaskConfig = field(default_factory=TaskConfig)
 
     def validate(self) -> "Scenario":
         if self.variant not in VARIANTS:
@@ -86,6 +88,7 @@ class Scenario:
                                     f"positive multiple of time_step ({self.time_step})")
         if len(self.arm_base_pose) != 6:
             raise ScenarioError("scenario field 'arm_base_pose' must have 6 numbers [x, y, z, roll, pitch, yaw]")
+        self.task.validate()
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, float) and not v == v:  # NaN

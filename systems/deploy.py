@@ -32,9 +32,9 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from graspgf_drake.arm.wrist_tracking import WristDifferentialIK
+from systems.wrist_tracking import WristDifferentialIK
 from graspgf_drake.scenario import Scenario
-from graspgf_drake.station import arm_base_transform
+from systems.station import arm_base_transform
 from graspgf_drake.task.observation import split_finger_state
 from systems import lcm_messages as lm
 from systems.deploy_supervisor import DeploySupervisor, EpisodePolicy, LifecycleConfig, _SUBSCRIBED
@@ -201,7 +201,7 @@ def main(argv=None) -> int:
         obj = ObjectLibrary(cache_dir=".cache/objects").get(args.object)
         wrist = None
         if grasp is not None and "wrist_pos" in grasp and "wrist_quat" in grasp:
-            from graspgf_drake.grasps.verify import grasp_world_pose, object_rest_pose
+            from graspgf_drake.poses import grasp_world_pose, object_rest_pose
             wrist = grasp_world_pose(object_rest_pose(obj), grasp["wrist_pos"], grasp["wrist_quat"])
         task = sample_human_task(obj, np.random.default_rng(args.seed), goal_joints=policy.goal, grasp_wrist_pose=wrist)
         loop = Loopback(scenario, obj, task, policy, lcm=lcm)

@@ -35,7 +35,7 @@ from graspgf_drake.arm.kinematics import ArmKinematics
 from graspgf_drake.poses import pose_from_rigid_transform
 from graspgf_drake.task.observation import HISTORY, Observation
 from systems import lcm_messages as lm
-from systems.finger_controller import ACTION_SCALE, N_ACT
+from graspgf_drake.task.action import ACTION_SCALE, N_ACT
 from systems.safety import Mode, SafetyConfig, SafetyMonitor
 
 log = logging.getLogger("graspgf.deploy")

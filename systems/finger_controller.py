@@ -16,37 +16,16 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from graspgf_drake import hand_description as hd
-
-ACTION_SCALE = 0.05
-N_ACT = len(hd.ACTUATED_JOINTS)
-_LIFT_MASK = np.array([n in hd.LIFT_CLOSE_JOINTS for n in hd.ACTUATED_JOINTS], dtype=float)
-
-
-class ActionError(ValueError):
-    """An action of the wrong shape or with non-finite values."""
-
-
-def check_action(action) -> np.ndarray:
-    a = np.asarray(action, dtype=float)
-    if a.shape != (N_ACT,):
-        raise ActionError(f"action must have shape ({N_ACT},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        bad = [hd.ACTUATED_JOINTS[i] for i in np.flatnonzero(~np.isfinite(a))]
-        raise ActionError(f"action has NaN or infinite values for joints {bad}")
-    return a
-
-
-def apply_action(targets: np.ndarray, action: np.ndarray) -> np.ndarray:
-    """The paper's update: targets + clip(action, -1, 1) * 0.05, clamped to the joint limits."""
-    return np.clip(targets + ACTION_SCALE * np.clip(action, -1.0, 1.0), hd.ACTUATED_LOWER, hd.ACTUATED_UPPER)
+from graspgf_drake.task.action import ACTION_SCALE, N_ACT, apply_action, check_action
 
 
 class FingerTargetIntegrator(LeafSystem):
     """Discrete finger joint targets driven by relative actions at the policy rate."""
 
-    def __init__(self, policy_dt: float):
+    def __init__(self, policy_dt: float, action_scale: float = ACTION_SCALE):
         super().__init__()
         self.policy_dt = policy_dt
+        self.action_scale = action_scale
         self._action = self.DeclareVectorInputPort("action", N_ACT)
         # State: targets (18), lifting flag.
         self._state = self.DeclareDiscreteState(N_ACT + 1)
@@ -63,7 +42,7 @@ class FingerTargetIntegrator(LeafSystem):
 
     def begin_lift(self, context, delta: float = hd.LIFT_CLOSE_DELTA) -> None:
         """Close the flexion joints by ``delta`` and ignore actions from now on."""
-        t = self.targets(context) + delta * _LIFT_MASK
+        t = self.targets(context) + delta * hd.LIFT_CLOSE_MASK
         context.SetDiscreteState(self._state, np.concatenate(
             [np.clip(t, hd.ACTUATED_LOWER, hd.ACTUATED_UPPER), [1.0]]))
 
@@ -72,7 +51,7 @@ class FingerTargetIntegrator(LeafSystem):
         if x[N_ACT] > 0.5 or not self._action.HasValue(context):
             return
         action = check_action(self._action.Eval(context))
-        discrete_state.set_value(self._state, np.concatenate([apply_action(x[:N_ACT], action), [0.0]]))
+        discrete_state.set_value(self._state, np.concatenate([apply_action(x[:N_ACT], action, self.action_scale), [0.0]]))
 
     def _output(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[:N_ACT])

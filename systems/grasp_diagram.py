@@ -16,7 +16,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from graspgf_drake.scenario import Scenario
-from graspgf_drake.station import Station, build_station
+from systems.station import Station, build_station
 from systems.finger_controller import FingerTargetIntegrator
 from systems.policy_system import FingerPolicy, PolicySystem
 from systems.wrist_trajectory_source import WristTrajectorySource
@@ -37,7 +37,7 @@ def build_grasp_diagram(scenario: Scenario, obj=None, policy: FingerPolicy | Non
     station = build_station(scenario, obj, meshcat=meshcat)
     b.AddNamedSystem("station", station.diagram)
     source = b.AddNamedSystem("wrist_trajectory_source", WristTrajectorySource(policy_dt=scenario.policy_dt))
-    integrator = b.AddNamedSystem("finger_target_integrator", FingerTargetIntegrator(scenario.policy_dt))
+    integrator = b.AddNamedSystem("finger_target_integrator", FingerTargetIntegrator(scenario.policy_dt, scenario.task.action_scale))
     sd = station.diagram
     b.Connect(source.GetOutputPort("wrist_pose"), sd.GetInputPort("wrist_pose_desired"))
     b.Connect(integrator.GetOutputPort("finger_targets"), sd.GetInputPort("finger_targets"))

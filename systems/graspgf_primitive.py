@@ -3,9 +3,9 @@
 ``GraspGFPrimitivePolicy`` turns the score network into the paper's primitive action
 a^p = s(J | o, b, t = 0.005), denormalised to joint space and normalised by its max-abs
 (:func:`graspgf_drake.score.primitive.score_to_action`), used directly as the action ("Ours w/o
-RL"); the residual policy will take a^p as an input instead. ``GraspGFPrimitive`` is that policy
-behind :class:`~systems.policy_system.PolicySystem`'s ports, so it is evaluated once per 25 ms tick
-(the finger target integrator pulls it at its tick update), never at every plant step.
+RL"); the residual policy will take a^p as an input instead. Behind
+:class:`~systems.policy_system.PolicySystem`'s ports it is evaluated once per policy tick (the finger
+target integrator pulls it at its tick update), never at every plant step.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import numpy as np
 from graspgf_drake.score.checkpoint import load_score_model
 from graspgf_drake.score.primitive import PRIMITIVE_T, PrimitivePolicy
 from graspgf_drake.task.observation import Observation
-from systems.policy_system import PolicySystem
 
 
 class GraspGFPrimitivePolicy:
@@ -51,10 +50,3 @@ class GraspGFPrimitivePolicy:
         """Batched a^p for vectorised rollouts: joints (B,18), clouds (B,N,3), wrist poses (B,7)."""
         a = self.primitive(joints, clouds, wrist_poses[:, :3], wrist_poses[:, 3:])
         return np.asarray(a, dtype=float)
-
-
-class GraspGFPrimitive(PolicySystem):
-    """Inputs finger_state, finger_targets, wrist_pose, wrist_history; cloud parameter; output action = a^p."""
-
-    def __init__(self, policy: GraspGFPrimitivePolicy, policy_dt: float = 0.025):
-        super().__init__(policy, policy_dt)

@@ -40,8 +40,10 @@ from pydrake.systems.primitives import ConstantValueSource
 from graspgf_drake import hand_description as hd
 from graspgf_drake.arm import ur10e_description as ur
 from graspgf_drake.scenario import Scenario
-from graspgf_drake.station import Station, build_station, pose_to_vector, vector_to_pose
-from graspgf_drake.task.episode import lift_poses
+from graspgf_drake.poses import pose_to_vector, vector_to_pose
+from systems.station import Station, build_station
+from graspgf_drake.task.config import LiftTest
+from systems.episode import lift_poses
 from graspgf_drake.task.observation import split_finger_state
 from systems import lcm_messages as lm
 from systems.lcm_interface import GatedLcmPublisher, add_subscribers
@@ -253,12 +255,12 @@ class HumanTask:
     lift_height: float = 0.2
 
     def tracker_poses(self, dt: float) -> np.ndarray:
-        """Approach, then the lift test's hold-rise-hold (graspgf_drake.task.episode.lift_poses)."""
-        return np.vstack([self.approach, lift_poses(self.approach[-1], dt, lift_height=self.lift_height)[1:]])
+        """Approach, then the lift test's hold-rise-hold (systems.episode.lift_poses)."""
+        return np.vstack([self.approach, lift_poses(self.approach[-1], dt, LiftTest(height=self.lift_height))[1:]])
 
     def episode_spec(self):
         """The same episode for the pure simulation (GraspEpisode)."""
-        from graspgf_drake.task.episode import EpisodeSpec
+        from graspgf_drake.task.spec import EpisodeSpec
         return EpisodeSpec(object_pose=self.object_pose, trajectory=self.approach, cloud=self.cloud_W,
                            initial_joints=self.initial_joints, goal_joints=self.goal_joints)
 
@@ -267,7 +269,7 @@ def sample_human_task(obj, rng: np.random.Generator, goal_joints=None, grasp_wri
                       xy=(0.0, 0.0)) -> HumanTask:
     """Object at rest at ``xy``; approach sampled as in training towards ``grasp_wrist_pose``
     (default :func:`side_grasp_wrist_pose`), one unmixed pattern (the evaluation setting)."""
-    from graspgf_drake.grasps.verify import cloud_in_world, object_rest_pose
+    from graspgf_drake.poses import cloud_in_world, object_rest_pose
     from graspgf_drake.task.sampler import HandFK
     from graspgf_drake.task.scripted import power_grasp_posture
     from graspgf_drake.trajectories import load_default_patterns, sample_wrist_trajectory

@@ -16,7 +16,9 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from graspgf_drake.task.observation import HISTORY, Observation, make_observation
-from systems.finger_controller import N_ACT, check_action
+from graspgf_drake import hand_description as hd
+from graspgf_drake.objects.asset import CLOUD_POINTS
+from graspgf_drake.task.action import N_ACT, check_action
 
 
 class FingerPolicy(Protocol):
@@ -31,11 +33,11 @@ class PolicySystem(LeafSystem):
         self.policy = policy
         self.policy_dt = policy_dt
         self.calls = 0
-        self.DeclareVectorInputPort("finger_state", 44)
+        self.DeclareVectorInputPort("finger_state", hd.FINGER_STATE_SIZE)
         self.DeclareVectorInputPort("finger_targets", N_ACT)
         self.DeclareVectorInputPort("wrist_pose", 7)
         self.DeclareVectorInputPort("wrist_history", 7 * HISTORY)
-        self._cloud = self.DeclareAbstractParameter(Value(np.zeros((1024, 3))))
+        self._cloud = self.DeclareAbstractParameter(Value(np.zeros((CLOUD_POINTS, 3))))
         self.DeclareVectorOutputPort("action", N_ACT, self._calc)
 
     def set_cloud(self, context, cloud_W: np.ndarray) -> None:

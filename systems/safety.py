@@ -34,7 +34,7 @@ from graspgf_drake.arm import ur10e_description as ur
 from graspgf_drake.task.observation import split_finger_state
 from graspgf_drake.trajectories import quaternion as quat
 from systems import lcm_messages as lm
-from systems.finger_controller import ACTION_SCALE
+from graspgf_drake.task.action import ACTION_SCALE
 
 log = logging.getLogger("graspgf.deploy.safety")
 

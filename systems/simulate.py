@@ -47,7 +47,7 @@ def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
 
 
 def make_policy(kind: str, checkpoint: Path):
-    from graspgf_drake.task.evaluate import make_policy as make
+    from systems.policies import make_policy as make
     if kind == "auto":  # no residual policy yet: a^p with a fixed "when" (see the module docstring)
         kind = "primitive_timed" if checkpoint.exists() else "scripted"
     return kind, make(kind, checkpoint)
@@ -68,10 +68,12 @@ def main(argv=None) -> int:
     ap.add_argument("--html", type=Path, default=None, help="write a static HTML replay to this path")
     args = ap.parse_args(argv)
 
+    import dataclasses
+
     from graspgf_drake.objects import ObjectLibrary
     from graspgf_drake.scenario import load_scenario
-    from graspgf_drake.task.episode import GraspEpisode
     from graspgf_drake.task.sampler import EpisodeSampler
+    from systems.episode import GraspEpisode
 
     scenario = load_scenario(args.scenario)
     lib = ObjectLibrary(cache_dir=args.cache_dir)
@@ -80,7 +82,9 @@ def main(argv=None) -> int:
     except KeyError as e:
         ap.error(str(e.args[0]))
     ds = ensure_grasps(args.grasps, args.object, args.cache_dir)
-    sampler = EpisodeSampler(ds, {args.object: obj}, pattern_split=args.patterns, mix=False, xy_range=0.1)
+    # The demo keeps the object near the table centre (where the camera looks).
+    demo_task = dataclasses.replace(scenario.task, xy_range=min(scenario.task.xy_range, 0.1))
+    sampler = EpisodeSampler(ds, {args.object: obj}, pattern_split=args.patterns, mix=False, task=demo_task)
     rng = np.random.default_rng(args.seed)
     name, grasp, spec = sampler.sample(rng, args.object)
     kind, policy = make_policy(args.policy, args.checkpoint)

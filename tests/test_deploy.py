@@ -145,7 +145,7 @@ def _check_commands_within_limits(lb):
 
 
 def test_end_to_end_grasp_matches_pure_simulation_then_release(setup):
-    from graspgf_drake.task.episode import GraspEpisode
+    from systems.episode import GraspEpisode
     from systems.deploy import default_policy
     from systems.deploy_supervisor import Phase
     from systems.hardware_sim import sim_utime

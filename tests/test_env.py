@@ -5,9 +5,9 @@ import pytest
 
 from graspgf_drake.grasps import dataset as dsio
 from graspgf_drake.objects import ObjectLibrary
-from graspgf_drake.task.env import GraspEnv, make_env_fn
+from systems.grasp_env import GraspEnv, make_env_fn
 from graspgf_drake.task.scripted import power_grasp_posture
-from systems.finger_controller import ActionError
+from graspgf_drake.task.action import ActionError
 
 OBJ = "cylinder_000"
 

@@ -8,7 +8,8 @@ from graspgf_drake import hand_description as hd
 from graspgf_drake.scenario import Scenario
 from graspgf_drake.score.checkpoint import CheckpointError, export_inference_checkpoint, save_checkpoint
 from graspgf_drake.score.score_net import ScoreNet, ScoreNetConfig
-from graspgf_drake.task.episode import EpisodeSpec, GraspEpisode
+from graspgf_drake.task.spec import EpisodeSpec
+from systems.episode import GraspEpisode
 from systems.graspgf_primitive import GraspGFPrimitivePolicy
 
 

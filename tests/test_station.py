@@ -7,7 +7,8 @@ from pydrake.systems.analysis import Simulator
 from graspgf_drake import hand_description as hd
 from graspgf_drake import model_writer
 from graspgf_drake.scenario import Scenario, ScenarioError, load_scenario
-from graspgf_drake.station import build_station, wrist_pose_to_floating_q, vector_to_pose
+from graspgf_drake.poses import vector_to_pose
+from systems.station import build_station, wrist_pose_to_floating_q
 
 
 @pytest.fixture(scope="module")

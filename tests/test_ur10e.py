@@ -19,7 +19,7 @@ from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, LogV
 from graspgf_drake.arm import ur10e_description as ur
 from graspgf_drake.arm.kinematics import WristIKError, arm_kinematics, solve_wrist_ik
 from graspgf_drake.poses import as_rigid_transform, pose_from_rigid_transform, rotation_angle
-from graspgf_drake.arm.wrist_tracking import WristDifferentialIK
+from systems.wrist_tracking import WristDifferentialIK
 
 DOWN = RotationMatrix.MakeXRotation(np.pi)  # fingers (+z of rh_wrist) pointing at the table
 

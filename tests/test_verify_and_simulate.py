@@ -8,7 +8,7 @@ import pytest
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.grasps import dataset as dsio
-from graspgf_drake.grasps.verify import GraspVerifier
+from systems.grasp_verifier import GraspVerifier
 from graspgf_drake.objects import ObjectLibrary
 
 

@@ -238,7 +238,7 @@ def ur10e_sdf() -> str:
 
 def ur10e_sdf_path() -> Path:
     """The committed SDF file (written by ``python -m graspgf_drake.model_writer``)."""
-    from graspgf_drake.model_writer import UR10E_SDF
+    from graspgf_drake.model_paths import UR10E_SDF
     return UR10E_SDF
 
 

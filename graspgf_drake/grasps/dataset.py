@@ -31,10 +31,10 @@ import numpy as np
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.atomic_file import atomic_write
+from graspgf_drake.objects.asset import CLOUD_POINTS
 
 FORMAT_VERSION = 1
 N_JOINTS = len(hd.ACTUATED_JOINTS)
-CLOUD_POINTS = 1024
 
 
 class DatasetError(ValueError):

@@ -4,7 +4,7 @@
 
 Per object: ``--candidates`` grasps are optimised in a batch (energy of
 :mod:`graspgf_drake.grasps.energy`), the lowest-energy ones are lift-tested twice in the Drake plant
-(:mod:`graspgf_drake.grasps.verify`), and of those that pass both up to ``--keep`` (5, as the paper)
+(:mod:`systems.grasp_verifier`), and of those that pass both up to ``--keep`` (5, as the paper)
 most diverse ones are kept (greedy farthest-point selection in joint + wrist pose space).
 
 Resumable: after each object the data set file is rewritten atomically together with a
@@ -69,7 +69,8 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
     import torch
 
     from graspgf_drake.grasps.optimizer import synthesize_grasps
-    from graspgf_drake.grasps.verify import GraspVerifier, object_rest_pose
+    from graspgf_drake.poses import object_rest_pose
+    from systems.grasp_verifier import GraspVerifier
     from graspgf_drake.objects import ObjectLibrary
     import trimesh
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+CLOUD_POINTS = 1024  # points of every object's surface cloud (the paper's o)
+
 
 class MeshError(ValueError):
     """A mesh file that cannot become an object; carries the file and the reason."""

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from graspgf_drake.objects.asset import ObjectAsset
+from graspgf_drake.objects.asset import CLOUD_POINTS, ObjectAsset
 from graspgf_drake.objects.collision import CoacdOptions, convex_pieces, is_concave
 from graspgf_drake.objects.mesh_processing import load_mesh_file, process_mesh
 from graspgf_drake.objects.procedural import CONCAVE_CATEGORIES, make_procedural
@@ -32,7 +32,6 @@ from graspgf_drake.objects.support import SUPPORT_RADIUS, support_sphere_centres
 log = logging.getLogger(__name__)
 
 BUILD_VERSION = 3
-CLOUD_POINTS = 1024
 DENSE_POINTS = 8192
 
 

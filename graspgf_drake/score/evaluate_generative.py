@@ -37,7 +37,7 @@ def main(argv=None) -> None:
     from tqdm import tqdm
 
     from graspgf_drake.grasps.dataset import load
-    from graspgf_drake.grasps.verify import GraspVerifier
+    from systems.grasp_verifier import GraspVerifier
     from graspgf_drake.objects import ObjectLibrary
     from graspgf_drake.score.checkpoint import load_score_model
     from graspgf_drake.score.sampling import sample_joints

@@ -17,56 +17,13 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from graspgf_drake.grasps import dataset as dsio
-
-
-@dataclass
-class EvalSummary:
-    episodes: int
-    success: float
-    posture: float
-    translation_cm: float
-    rotation: float
-    posture_std: float
-    translation_std: float
-    rotation_std: float
-    wall_s: float
-
-    def line(self) -> str:
-        return (f"success {self.success:.1%} over {self.episodes} episodes; posture {self.posture:.3f}"
-                f"+-{self.posture_std:.3f} rad; stability {self.translation_cm:.2f}+-{self.translation_std:.2f} cm, "
-                f"{self.rotation:.3f}+-{self.rotation_std:.3f}; {self.wall_s:.0f} s")
-
-
-def summarise(results: list, wall: float) -> EvalSummary:
-    s = np.array([r.success for r in results], float)
-    p = np.array([r.posture for r in results])
-    t = np.array([r.translation_cm for r in results])
-    rot = np.array([r.rotation for r in results])
-    return EvalSummary(len(results), float(s.mean()), float(np.nanmean(p)), float(t.mean()), float(rot.mean()),
-                       float(np.nanstd(p)), float(t.std()), float(rot.std()), wall)
-
-
-POLICIES = ("scripted", "primitive", "primitive_timed")
-
-
-def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, horizon: int = 50):
-    """``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
-    ``primitive``: a^p every tick (paper's "w/o RL"); ``primitive_timed``: a^p over the last
-    ``close_steps`` ticks only (GraspGF's "how" with a fixed "when")."""
-    from graspgf_drake.task.scripted import CloseToJoints
-    if kind == "scripted":
-        return CloseToJoints(close_steps=close_steps, horizon=horizon)
-    if kind in ("primitive", "primitive_timed"):
-        from systems.graspgf_primitive import GraspGFPrimitivePolicy
-        start = horizon - close_steps if kind == "primitive_timed" else 0
-        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint, start_step=start)
-    raise ValueError(f"unknown policy {kind!r}; expected one of {POLICIES}")
+from graspgf_drake.task.metrics import EvalSummary, summarise
+from systems.policies import POLICIES, make_policy
 
 
 def evaluate(dataset: dsio.GraspDataset, objects: dict, policy, episodes: int, seed: int = 0,
@@ -75,11 +32,11 @@ def evaluate(dataset: dsio.GraspDataset, objects: dict, policy, episodes: int, s
     from tqdm import tqdm
 
     from graspgf_drake.scenario import Scenario
-    from graspgf_drake.task.episode import GraspEpisode
     from graspgf_drake.task.sampler import EpisodeSampler
+    from systems.episode import GraspEpisode
 
     scenario = scenario or Scenario()
-    sampler = EpisodeSampler(dataset, objects, pattern_split=pattern_split, mix=False)
+    sampler = EpisodeSampler(dataset, objects, pattern_split=pattern_split, mix=False, task=scenario.task)
     rng = np.random.default_rng(seed)
     cache: dict[str, GraspEpisode] = {}
     results, rows = [], []
@@ -92,13 +49,7 @@ def evaluate(dataset: dsio.GraspDataset, objects: dict, policy, episodes: int, s
             cache = {name: GraspEpisode(scenario, objects[name], policy=policy)}  # one Diagram at a time
         ep = cache[name]
         ep.reset(spec)
-        if not collision_during_approach:
-            ep.set_hand_object_collision(False)
-        while ep.ticks < 50:
-            ep.step()
-        if not collision_during_approach:
-            ep.set_hand_object_collision(True)
-        r = ep.lift_test()
+        r = ep.run(collision_during_approach=collision_during_approach)
         results.append(r)
         rows.append({"object": name, "grasp": int(g), **r.summary()})
     return summarise(results, time.perf_counter() - t0), rows
@@ -125,7 +76,7 @@ def main(argv=None) -> None:
     ds = dsio.load(args.grasps)
     lib = ObjectLibrary(cache_dir=args.cache_dir)
     objects = {str(n): lib.get(str(n)) for n in ds.object_names}
-    policy = make_policy(args.policy, args.checkpoint, args.close_steps)
+    policy = make_policy(args.policy, args.checkpoint, args.close_steps)  # horizon: the default scenario's
     summary, rows = evaluate(ds, objects, policy, args.episodes, args.seed, args.patterns,
                              collision_during_approach=not args.no_collision_approach)
     print(f"{args.grasps.name} [{args.policy}{', no collision' if args.no_collision_approach else ''}, "

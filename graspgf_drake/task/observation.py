@@ -1,4 +1,6 @@
-"""What a finger policy sees each tick, built the same way in Drake systems and in the gym env."""
+"""What a finger policy sees each tick: built by one function (:func:`make_observation`) in the task
+Diagram's policy system, the gym env and the deployment, and turned into the gym's normalised dict
+by :func:`to_gym_observation`."""
 
 from __future__ import annotations
 
@@ -6,7 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gymnasium import spaces
+
 from graspgf_drake import hand_description as hd
+from graspgf_drake.objects.asset import CLOUD_POINTS
 
 N_FINGER = len(hd.FINGER_JOINTS)
 _ACT_IDX = np.array([hd.FINGER_JOINTS.index(n) for n in hd.ACTUATED_JOINTS])
@@ -33,6 +38,27 @@ class Observation:
     @property
     def underactuated_normalised(self) -> np.ndarray:
         return hd.normalise_underactuated(self.underactuated)
+
+
+def observation_space() -> spaces.Dict:
+    """The gym observation: normalised joints, wrist history, the object cloud in W, progress."""
+    return spaces.Dict({
+        "joints": spaces.Box(-1.0, 1.0, (len(hd.ACTUATED_JOINTS),), np.float32),
+        "underactuated": spaces.Box(-1.0, 1.0, (len(hd.UNDERACTUATED_JOINTS),), np.float32),
+        "wrist_history": spaces.Box(-np.inf, np.inf, (HISTORY, 7), np.float32),
+        "cloud": spaces.Box(-np.inf, np.inf, (CLOUD_POINTS, 3), np.float32),
+        "progress": spaces.Box(0.0, 1.0, (1,), np.float32),
+    })
+
+
+def to_gym_observation(obs: Observation, horizon: int) -> dict:
+    return {
+        "joints": np.clip(obs.joints_normalised, -1, 1).astype(np.float32),
+        "underactuated": np.clip(obs.underactuated_normalised, -1, 1).astype(np.float32),
+        "wrist_history": obs.wrist_history.astype(np.float32),
+        "cloud": obs.cloud.astype(np.float32),
+        "progress": np.array([min(obs.step / horizon, 1.0)], np.float32),
+    }
 
 
 def split_finger_state(finger_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

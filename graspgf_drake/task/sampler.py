@@ -16,42 +16,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
-
 from graspgf_drake import hand_description as hd
 from graspgf_drake.grasps.dataset import GraspDataset
-from graspgf_drake.grasps.verify import cloud_in_world, grasp_world_pose, object_rest_pose
-from graspgf_drake.model_writer import SHADOW_HAND_SDF
-from graspgf_drake.station import vector_to_pose
-from graspgf_drake.task.episode import EpisodeSpec
+from graspgf_drake.hand_fk import HandFK
+from graspgf_drake.poses import cloud_in_world, grasp_world_pose, object_rest_pose
+from graspgf_drake.task.config import TaskConfig
+from graspgf_drake.task.spec import EpisodeSpec
 from graspgf_drake.trajectories.patterns import PatternSet, load_default_patterns
 from graspgf_drake.trajectories.sampling import sample_wrist_trajectory
-
-
-class HandFK:
-    """Fingertip positions of the hand at a wrist pose and joints (a hand-only Drake plant)."""
-
-    def __init__(self):
-        self.plant = MultibodyPlant(0.0)
-        self.hand = Parser(self.plant).AddModels(str(SHADOW_HAND_SDF))[0]
-        self.plant.Finalize()
-        self.context = self.plant.CreateDefaultContext()
-        self._idx = np.array([self.plant.GetJointByName(n, self.hand).position_start() for n in hd.FINGER_JOINTS])
-        self._wrist = self.plant.GetBodyByName("rh_wrist", self.hand)
-        self._tips = [self.plant.GetBodyByName(b, self.hand) for b in hd.FINGERTIP_BODIES]
-
-    def fingertips(self, wrist_pose: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """(5, 3) fingertip points (distal link ends) in W."""
-        q = self.plant.GetPositions(self.context).copy()
-        q[self._idx] = hd.coupled_full_q(joints)
-        X = vector_to_pose(wrist_pose)
-        self.plant.SetPositions(self.context, q)
-        self.plant.SetFreeBodyPose(self.context, self._wrist, X)
-        pts = [self.plant.CalcPointsPositions(self.context, b.body_frame(), np.array([[0.0], [0.0], [L]]),
-                                              self.plant.world_frame())[:, 0]
-               for b, L in zip(self._tips, hd.FINGERTIP_LENGTHS)]
-        return np.array(pts)
 
 
 @dataclass
@@ -60,8 +32,8 @@ class EpisodeSampler:
     objects: dict                          # name -> ObjectAsset (those this sampler may pick)
     patterns: PatternSet = field(default_factory=load_default_patterns)
     pattern_split: str = "train"
-    xy_range: float = 0.15
     mix: bool = True
+    task: TaskConfig = field(default_factory=TaskConfig)
 
     def __post_init__(self):
         self._fk = HandFK()
@@ -99,8 +71,10 @@ class EpisodeSampler:
         obj = self.objects[name]
         g = self.pick_grasp(rng, name)
         ds = self.dataset
-        xy = rng.uniform(-self.xy_range, self.xy_range, size=2)
-        object_pose = object_rest_pose(obj, xy=xy, yaw=float(rng.uniform(-np.pi, np.pi)))
+        r = self.task.xy_range
+        xy = rng.uniform(-r, r, size=2)
+        yaw = float(rng.uniform(-np.pi, np.pi)) if self.task.random_yaw else 0.0
+        object_pose = object_rest_pose(obj, xy=xy, yaw=yaw)
         final = grasp_world_pose(object_pose, ds.wrist_pos[g], ds.wrist_quat[g])
         tips = self._fk.fingertips(final, ds.joints[g])
         patterns = self.patterns.split(self.pattern_split)

@@ -12,7 +12,7 @@ import numpy as np
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.task.observation import Observation
-from systems.finger_controller import ACTION_SCALE
+from graspgf_drake.task.action import ACTION_SCALE
 
 
 class CloseToJoints:

@@ -1,15 +1,12 @@
-"""One grasping episode on the task Diagram: reset, 50 policy ticks, the paper's lift test, metrics.
+"""One grasping episode on the task Diagram: reset, the policy ticks, the paper's lift test, metrics.
 
-The lift test (paper, after IBS): when the episode ends the flexion joints close 0.1 rad more and
-the wrist lifts. Success: the object rose more than 0.1 m and the object-to-wrist distance changed
-by less than 0.05 m. Stability: object translation (cm) and rotation (cosine distance of its x axis)
-between the start and the end of the grasping phase. Posture: L2 distance (rad) between the
-grasp's target joints J* and the final actuated joints.
+The lift test (paper, after IBS; settings in :class:`graspgf_drake.task.config.LiftTest`): when the
+episode ends the flexion joints close a little more and the wrist lifts; the rule and the metrics
+are :mod:`graspgf_drake.task.metrics`. Stability: object translation (cm) and rotation between the
+start and the end of the grasping phase. Posture: L2 distance (rad) between J* and the final joints.
 """
 
 from __future__ import annotations
-
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration
@@ -18,61 +15,21 @@ from pydrake.systems.analysis import Simulator
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.scenario import Scenario
-from graspgf_drake.station import vector_to_pose
+from graspgf_drake.task import metrics
+from graspgf_drake.task.action import check_action
+from graspgf_drake.task.config import LiftTest
 from graspgf_drake.task.observation import Observation, make_observation
+from graspgf_drake.task.spec import EpisodeResult, EpisodeSpec
 from graspgf_drake.trajectories.sampling import lift_trajectory
-from systems.finger_controller import check_action
 from systems.grasp_diagram import build_grasp_diagram
 
-HORIZON = 50
-LIFT_SUCCESS_HEIGHT = 0.10
-LIFT_MAX_DISTANCE_CHANGE = 0.05
 
-
-@dataclass
-class EpisodeSpec:
-    """Everything that defines one episode (all in the world frame W)."""
-
-    object_pose: np.ndarray                 # (7,)
-    trajectory: np.ndarray                  # (T+1, 7) wrist poses at the policy ticks
-    cloud: np.ndarray                       # (1024, 3) object cloud in W
-    initial_joints: np.ndarray = field(default_factory=hd.open_hand)
-    goal_joints: np.ndarray | None = None   # J* of the grasp this trajectory ends at
-
-    def validate(self) -> "EpisodeSpec":
-        for name, arr, shape in (("object_pose", self.object_pose, (7,)), ("cloud", self.cloud, (1024, 3)),
-                                 ("initial_joints", self.initial_joints, (18,))):
-            a = np.asarray(arr)
-            if a.shape != shape or not np.all(np.isfinite(a)):
-                raise ValueError(f"EpisodeSpec.{name} must be finite with shape {shape}, got {a.shape}")
-        tr = np.asarray(self.trajectory)
-        if tr.ndim != 2 or tr.shape[1] != 7 or len(tr) < 2 or not np.all(np.isfinite(tr)):
-            raise ValueError(f"EpisodeSpec.trajectory must be finite (K>=2, 7), got {tr.shape}")
-        return self
-
-
-@dataclass
-class EpisodeResult:
-    success: bool
-    lift_height: float           # object rise during the lift (m)
-    distance_change: float       # |change of object-wrist distance| during the lift (m)
-    translation_cm: float        # object translation during the grasping phase
-    rotation: float              # 1 - cos(angle between initial and final object x axis)
-    posture: float               # ||J_final - J*|| (rad), NaN without a goal
-    final_joints: np.ndarray
-
-    def summary(self) -> dict:
-        d = asdict(self)
-        d.pop("final_joints")
-        return d
-
-
-def lift_poses(final_pose: np.ndarray, dt: float, close_time: float = 0.25, lift_height: float = 0.2,
-               lift_time: float = 0.75, hold_time: float = 0.25) -> np.ndarray:
+def lift_poses(final_pose: np.ndarray, dt: float, lift: LiftTest | None = None) -> np.ndarray:
     """Wrist poses at ticks for the lift: hold while the fingers close, rise (min-jerk), hold."""
-    n_close, n_hold = (int(round(x / dt)) for x in (close_time, hold_time))
+    lift = lift or LiftTest()
+    n_close, n_hold = (int(round(x / dt)) for x in (lift.close_time, lift.hold_time))
     final_pose = np.asarray(final_pose, dtype=float)
-    rise = lift_trajectory(final_pose, lift_height=lift_height, duration=lift_time, dt=dt)
+    rise = lift_trajectory(final_pose, lift_height=lift.height, duration=lift.rise_time, dt=dt)
     return np.vstack([np.repeat(final_pose[None], 1 + n_close, axis=0), rise[1:],
                       np.repeat(rise[-1:], n_hold, axis=0)])
 
@@ -80,11 +37,11 @@ def lift_poses(final_pose: np.ndarray, dt: float, close_time: float = 0.25, lift
 class GraspEpisode:
     """Owns one task Diagram (one object) and a Simulator; resets are cheap (no rebuild)."""
 
-    def __init__(self, scenario: Scenario, obj, policy=None, meshcat=None, lift_height: float = 0.2):
+    def __init__(self, scenario: Scenario, obj, policy=None, meshcat=None):
         self.scenario = scenario
+        self.task = scenario.task
         self.obj = obj
         self.policy = policy
-        self.lift_height = lift_height
         self.gd = build_grasp_diagram(scenario, obj, policy=policy, meshcat=meshcat)
         self.diagram = self.gd.diagram
         self.simulator = Simulator(self.diagram)
@@ -169,36 +126,41 @@ class GraspEpisode:
         st = self.gd.station
         return st.object_pose(self.context) if st.object_body_index is not None else np.array([0, 0, 0, 1, 0, 0, 0.])
 
-    def run(self, horizon: int = HORIZON) -> EpisodeResult:
-        """Run the remaining grasping ticks with the Diagram's own policy, then the lift test."""
+    def run(self, horizon: int | None = None, collision_during_approach: bool = True) -> EpisodeResult:
+        """Run the remaining grasping ticks with the Diagram's own policy, then the lift test.
+
+        ``collision_during_approach=False`` switches hand-object contact off until the lift test
+        (the paper's "a^p w/o collision" upper reference)."""
+        horizon = self.task.horizon if horizon is None else horizon
+        if not collision_during_approach:
+            self.set_hand_object_collision(False)
         while self._ticks < horizon:
             self.step()
+        if not collision_during_approach:
+            self.set_hand_object_collision(True)
         return self.lift_test()
 
     def lift_test(self) -> EpisodeResult:
         st = self.gd.station
         dt = self.scenario.policy_dt
+        lift = self.task.lift
         obj_grasp_end = self._object_pose()
         final_joints = self.observation().joints
         wrist_now = self.diagram.GetOutputPort("wrist_pose").Eval(self.context).copy()
-        self.gd.integrator.begin_lift(self._ctx(self.gd.integrator))
-        lift = lift_poses(wrist_now, dt, lift_height=self.lift_height)
-        self.gd.wrist_source.set_trajectory(self._ctx(self.gd.wrist_source), lift, self.context.get_time())
+        self.gd.integrator.begin_lift(self._ctx(self.gd.integrator), lift.close_delta)
+        poses = lift_poses(wrist_now, dt, lift)
+        self.gd.wrist_source.set_trajectory(self._ctx(self.gd.wrist_source), poses, self.context.get_time())
         wrist_before = st.wrist_pose(self.context)
         obj_before = self._object_pose()
         d_before = np.linalg.norm(obj_before[:3] - wrist_before[:3])
-        self.simulator.AdvanceTo(self.context.get_time() + (len(lift) - 1) * dt)
+        self.simulator.AdvanceTo(self.context.get_time() + (len(poses) - 1) * dt)
         wrist_after = st.wrist_pose(self.context)
         obj_after = self._object_pose()
         d_after = np.linalg.norm(obj_after[:3] - wrist_after[:3])
         rise = float(obj_after[2] - obj_before[2])
         dchange = float(abs(d_after - d_before))
-        R0 = vector_to_pose(self._object_start).rotation().matrix()
-        R1 = vector_to_pose(obj_grasp_end).rotation().matrix()
-        posture = float("nan") if self.spec.goal_joints is None else float(
-            np.linalg.norm(final_joints - np.asarray(self.spec.goal_joints)))
         return EpisodeResult(
-            success=bool(rise > LIFT_SUCCESS_HEIGHT and dchange < LIFT_MAX_DISTANCE_CHANGE),
-            lift_height=rise, distance_change=dchange,
-            translation_cm=float(100 * np.linalg.norm(obj_grasp_end[:3] - self._object_start[:3])),
-            rotation=float(1.0 - np.clip(R0[:, 0] @ R1[:, 0], -1, 1)), posture=posture, final_joints=final_joints)
+            success=metrics.lift_success(rise, dchange, lift), lift_height=rise, distance_change=dchange,
+            translation_cm=metrics.object_translation_cm(self._object_start, obj_grasp_end),
+            rotation=metrics.object_rotation(self._object_start, obj_grasp_end),
+            posture=metrics.posture_distance(final_joints, self.spec.goal_joints), final_joints=final_joints)

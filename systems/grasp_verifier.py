@@ -15,13 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 
 from graspgf_drake import hand_description as hd
+from graspgf_drake.poses import cloud_in_world, grasp_world_pose, object_rest_pose, pose_to_vector, vector_to_pose
 from graspgf_drake.scenario import Scenario
-from graspgf_drake.station import pose_to_vector, vector_to_pose
-from graspgf_drake.task.episode import EpisodeResult, EpisodeSpec, GraspEpisode
 from graspgf_drake.task.scripted import CloseToJoints
+from graspgf_drake.task.spec import EpisodeResult, EpisodeSpec
+from systems.episode import GraspEpisode
 
 
 @dataclass
@@ -31,24 +32,6 @@ class VerifyConfig:
     horizon: int = 20                 # ticks before the lift test
     second_trial_shift: float = 0.003  # m, wrist displacement for the second trial
     second_trial_rotation: float = 0.03  # rad, wrist rotation (random axis) for the second trial
-    lift_height: float = 0.2
-
-
-def object_rest_pose(obj, xy=(0.0, 0.0), yaw: float = 0.0) -> np.ndarray:
-    """The object's resting pose on the table (identity orientation about z, origin at rest height)."""
-    X = RigidTransform(RotationMatrix.MakeZRotation(yaw), [xy[0], xy[1], obj.rest_height])
-    return pose_to_vector(X)
-
-
-def grasp_world_pose(object_pose: np.ndarray, wrist_pos_O: np.ndarray, wrist_quat_O: np.ndarray) -> np.ndarray:
-    X_WO = vector_to_pose(object_pose)
-    X_OH = vector_to_pose(np.concatenate([wrist_pos_O, wrist_quat_O]))
-    return pose_to_vector(X_WO @ X_OH)
-
-
-def cloud_in_world(object_pose: np.ndarray, cloud_O: np.ndarray) -> np.ndarray:
-    X = vector_to_pose(object_pose)
-    return cloud_O @ X.rotation().matrix().T + X.translation()
 
 
 class GraspVerifier:
@@ -58,8 +41,7 @@ class GraspVerifier:
         self.obj = obj
         self.config = config or VerifyConfig()
         self.closer = CloseToJoints(close_steps=self.config.close_steps, horizon=self.config.horizon)
-        self.episode = GraspEpisode(scenario or Scenario(), obj, policy=self.closer,
-                                    lift_height=self.config.lift_height)
+        self.episode = GraspEpisode(scenario or Scenario(), obj, policy=self.closer)
 
     def trial(self, joints: np.ndarray, wrist_pos_O: np.ndarray, wrist_quat_O: np.ndarray,
               object_pose: np.ndarray, wrist_offset: RigidTransform | None = None) -> EpisodeResult:

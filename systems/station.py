@@ -42,8 +42,8 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Even
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from graspgf_drake import hand_description as hd
-from graspgf_drake.model_writer import SHADOW_HAND_SDF, TABLE_SDF
-from graspgf_drake.poses import pose_to_vector, vector_to_pose  # noqa: F401 (re-exported)
+from graspgf_drake.model_paths import SHADOW_HAND_SDF, TABLE_SDF
+from graspgf_drake.poses import pose_to_vector, vector_to_pose
 from graspgf_drake.scenario import Scenario
 
 # Last frame of the floating chain, in rh_wrist axes: x = (y + z)/sqrt(2), y = x_wrist.
@@ -338,7 +338,7 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) 
         if scenario.arm_command == "joint_position":
             wrist_command = b.AddNamedSystem("arm_joint_command", ArmJointCommand(scenario.arm_command_period))
         else:
-            from graspgf_drake.arm import wrist_tracking
+            from systems import wrist_tracking
             wrist_command = b.AddNamedSystem("wrist_differential_ik", wrist_tracking.WristDifferentialIK(
                 arm_base_transform(scenario), period=scenario.diff_ik_period))
         b.Connect(wrist_command.GetOutputPort("arm_desired_state"), plant.get_desired_state_input_port(wrist_instance))

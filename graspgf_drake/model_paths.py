@@ -1,0 +1,9 @@
+"""Where the committed SDFormat models live (``models/sdf/``); written by :mod:`graspgf_drake.model_writer`."""
+
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+MODELS_DIR = REPO_ROOT / "models" / "sdf"
+SHADOW_HAND_SDF = MODELS_DIR / "shadow_hand.sdf"
+TABLE_SDF = MODELS_DIR / "table.sdf"
+UR10E_SDF = MODELS_DIR / "ur10e.sdf"

@@ -1,0 +1,27 @@
+"""The finger policies by name, for the entry points (simulate, evaluate, deploy).
+
+``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
+``primitive``: a^p every tick (the paper's "w/o RL"); ``primitive_timed``: a^p over the last
+``close_steps`` ticks only (GraspGF's "how" with a fixed "when").
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from graspgf_drake.task.config import TaskConfig
+from graspgf_drake.task.scripted import CloseToJoints
+
+POLICIES = ("scripted", "primitive", "primitive_timed")
+
+
+def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, horizon: int | None = None):
+    """The policy called ``kind`` (see the module docstring); ``horizon`` defaults to the task's."""
+    horizon = TaskConfig().horizon if horizon is None else horizon
+    if kind == "scripted":
+        return CloseToJoints(close_steps=close_steps, horizon=horizon)
+    if kind in ("primitive", "primitive_timed"):
+        from systems.graspgf_primitive import GraspGFPrimitivePolicy
+        start = horizon - close_steps if kind == "primitive_timed" else 0
+        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint, start_step=start)
+    raise ValueError(f"unknown policy {kind!r}; expected one of {POLICIES}")
