@@ -30,6 +30,7 @@ from pydrake.systems.analysis import Simulator  # noqa: E402
 
 from graspgf_drake import hand_description as hd  # noqa: E402
 from graspgf_drake.arm import ur10e_description as ur  # noqa: E402
+from graspgf_drake.task.config import TaskConfig  # noqa: E402
 from graspgf_drake.arm.kinematics import arm_kinematics  # noqa: E402
 from graspgf_drake.poses import pose_from_rigid_transform  # noqa: E402
 from graspgf_drake.scenario import load_scenario  # noqa: E402
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
     dt = scenario.policy_dt
     lcm = DrakeLcm("memq://")
     # close_steps = horizon: the policy acts every tick; the long horizon keeps it in APPROACH.
-    dep = build_deploy(scenario, lcm, default_policy(close_steps=10_000, horizon=10_000),
+    dep = build_deploy(scenario, lcm, default_policy(close_steps=10_000, task=TaskConfig(horizon=10_000)),
                        lifecycle=LifecycleConfig(horizon=10_000), lcm_interface=False)
     received: list[float] = []
     lcm.Subscribe(lm.SHADOW_HAND_COMMAND, lambda data: received.append(time.perf_counter()))

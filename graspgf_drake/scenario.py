@@ -36,9 +36,15 @@ class Scenario:
     discrete_contact_approximation: str = "sap"
     # The policy (and the wrist trajectory's ticks) run at this period.
     policy_dt: float = 0.025
-    # Finger PD gains (all 18 actuated joints).
+    # Finger PD gains (all 18 actuated joints) and actuator torque limits (N m; 0 = the SDF's).
     finger_kp: float = 4.0
     finger_kd: float = 0.08
+    finger_effort_limit: float = 0.0
+    thumb_effort_limit: float = 0.0
+    # Coulomb friction of the hand's and the object's geometry (0 = the SDFs'), and the object's
+    # mass in kg (0 = from its volume and the library's density).
+    friction: float = 0.0
+    object_mass: float = 0.0
     # Floating-wrist PD gains: translation (N/m, N s/m) and rotation (N m/rad, N m s/rad).
     wrist_kp_translation: float = 2.0e4
     wrist_kd_translation: float = 4.0e2

@@ -47,6 +47,8 @@ log = logging.getLogger("graspgf.deploy")
 
 CONTROL_PERIOD = 0.005
 
+DEPLOY_ACTION_BASE = "target"
+
 
 @dataclass
 class Deploy:
@@ -92,7 +94,10 @@ def build_deploy(scenario: Scenario, lcm, policy: FingerPolicy, safety: SafetyCo
         EpisodePolicy(policy), scenario.policy_dt, CONTROL_PERIOD,
         safety or SafetyConfig(command_period=CONTROL_PERIOD), lifecycle, X_WB, policy_info))
     ik = b.AddNamedSystem("wrist_differential_ik", WristDifferentialIK(X_WB, period=scenario.diff_ik_period))
-    integ = b.AddNamedSystem("finger_target_integrator", FingerTargetIntegrator(scenario.policy_dt))
+    # The supervisor expresses the lift squeeze as actions on the previous targets, so deployment
+    # keeps the "target" action base (DEPLOY_ACTION_BASE) whatever the scenario's task says.
+    integ = b.AddNamedSystem("finger_target_integrator", FingerTargetIntegrator(
+        scenario.policy_dt, scenario.task.action_scale, base=DEPLOY_ACTION_BASE))
     pol = b.AddNamedSystem("policy", PolicySystem(sup.policy, scenario.policy_dt))
     for ch, sub in subs.items():
         b.Connect(sub.get_output_port(), sup.GetInputPort(ch))
@@ -122,11 +127,14 @@ def build_deploy(scenario: Scenario, lcm, policy: FingerPolicy, safety: SafetyCo
     return Deploy(diagram, sup, integ, pol, ik)
 
 
-def default_policy(goal_joints=None, close_steps: int = 10, horizon: int = 50):
-    """CloseToJoints toward ``goal_joints`` (default: the generic power grasp posture)."""
+def default_policy(goal_joints=None, close_steps: int = 10, task=None):
+    """CloseToJoints toward ``goal_joints`` (default: the generic power grasp posture) for ``task``."""
+    from graspgf_drake.task.config import TaskConfig
     from graspgf_drake.task.scripted import CloseToJoints, power_grasp_posture
+    task = task or TaskConfig()
     goal = power_grasp_posture() if goal_joints is None else np.asarray(goal_joints, dtype=float)
-    return CloseToJoints(goal=goal, close_steps=close_steps, horizon=horizon)
+    return CloseToJoints(goal=goal, close_steps=close_steps, horizon=task.horizon, action_base=DEPLOY_ACTION_BASE,
+                         action_scale=task.action_scale)
 
 
 def load_grasp_file(path) -> dict:
@@ -191,7 +199,7 @@ def main(argv=None) -> int:
             else grasp["joints"] if grasp else None)
     if goal is not None and goal.shape != (18,):
         raise SystemExit(f"--goal-joints needs 18 values, got {goal.size}")
-    policy = default_policy(goal, args.close_steps)
+    policy = default_policy(goal, args.close_steps, scenario.task)
     lcm = open_lcm(args.lcm_url)
     recorder = LcmRecorder(lcm, args.log) if args.log else None
     if args.with_hardware_sim:

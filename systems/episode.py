@@ -67,8 +67,8 @@ class GraspEpisode:
         if st.object_body_index is not None:
             st.set_object(self.context, spec.object_pose)
         self.gd.integrator.set_targets(self._ctx(self.gd.integrator), spec.initial_joints)
-        if self.gd.policy_system is not None:
-            self.gd.policy_system.set_cloud(self._ctx(self.gd.policy_system), spec.cloud)
+        if self.gd.policy is not None:
+            self.gd.policy.set_cloud(self.context, spec.cloud)
             info = {"cloud": spec.cloud, "object_pose": spec.object_pose, "trajectory": spec.trajectory}
             if spec.goal_joints is not None:
                 info["goal_joints"] = spec.goal_joints

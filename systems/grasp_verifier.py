@@ -40,8 +40,10 @@ class GraspVerifier:
     def __init__(self, obj, scenario: Scenario | None = None, config: VerifyConfig | None = None):
         self.obj = obj
         self.config = config or VerifyConfig()
-        self.closer = CloseToJoints(close_steps=self.config.close_steps, horizon=self.config.horizon)
-        self.episode = GraspEpisode(scenario or Scenario(), obj, policy=self.closer)
+        scenario = scenario or Scenario()
+        self.closer = CloseToJoints(close_steps=self.config.close_steps, horizon=self.config.horizon,
+                                    action_base=scenario.task.action_base, action_scale=scenario.task.action_scale)
+        self.episode = GraspEpisode(scenario, obj, policy=self.closer)
 
     def trial(self, joints: np.ndarray, wrist_pos_O: np.ndarray, wrist_quat_O: np.ndarray,
               object_pose: np.ndarray, wrist_offset: RigidTransform | None = None) -> EpisodeResult:

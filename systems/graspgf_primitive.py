@@ -1,11 +1,11 @@
-"""The GraspGF primitive as a finger policy and as a Drake system.
+"""The GraspGF primitive used directly as the finger policy ("Ours w/o RL").
 
-``GraspGFPrimitivePolicy`` turns the score network into the paper's primitive action
-a^p = s(J | o, b, t = 0.005), denormalised to joint space and normalised by its max-abs
-(:func:`graspgf_drake.score.primitive.score_to_action`), used directly as the action ("Ours w/o
-RL"); the residual policy will take a^p as an input instead. Behind
-:class:`~systems.policy_system.PolicySystem`'s ports it is evaluated once per policy tick (the finger
-target integrator pulls it at its tick update), never at every plant step.
+``GraspGFPrimitivePolicy`` carries the score network's primitive a^p = s(J | o, b, t = 0.005),
+denormalised to joint space and normalised by its max-abs
+(:func:`graspgf_drake.score.primitive.score_to_action`). In a Diagram,
+:func:`systems.policy_system.add_policy` sees its ``primitive`` and adds a
+:class:`~systems.policy_system.GraspGFPrimitive` system whose ``primitive_action`` port feeds the
+policy (evaluated once per policy tick); outside a Diagram it computes a^p itself.
 """
 
 from __future__ import annotations
@@ -44,6 +44,8 @@ class GraspGFPrimitivePolicy:
     def __call__(self, obs: Observation) -> np.ndarray:
         if obs.step < self.start_step:
             return np.zeros(len(obs.joints))
+        if obs.primitive_action is not None:  # in a Diagram: from the GraspGFPrimitive system's port
+            return np.asarray(obs.primitive_action, dtype=float)
         return self.primitive_action(obs)
 
     def batch(self, joints: np.ndarray, clouds: np.ndarray, wrist_poses: np.ndarray) -> np.ndarray:

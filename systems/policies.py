@@ -15,11 +15,13 @@ from graspgf_drake.task.scripted import CloseToJoints
 POLICIES = ("scripted", "primitive", "primitive_timed")
 
 
-def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, horizon: int | None = None):
-    """The policy called ``kind`` (see the module docstring); ``horizon`` defaults to the task's."""
-    horizon = TaskConfig().horizon if horizon is None else horizon
+def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None):
+    """The policy called ``kind`` (see the module docstring) for the task ``task`` (default: the paper's)."""
+    task = task or TaskConfig()
+    horizon = task.horizon
     if kind == "scripted":
-        return CloseToJoints(close_steps=close_steps, horizon=horizon)
+        return CloseToJoints(close_steps=close_steps, horizon=horizon, action_base=task.action_base,
+                             action_scale=task.action_scale)
     if kind in ("primitive", "primitive_timed"):
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
         start = horizon - close_steps if kind == "primitive_timed" else 0

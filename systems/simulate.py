@@ -46,11 +46,11 @@ def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
     return ds
 
 
-def make_policy(kind: str, checkpoint: Path):
+def make_policy(kind: str, checkpoint: Path, task):
     from systems.policies import make_policy as make
     if kind == "auto":  # no residual policy yet: a^p with a fixed "when" (see the module docstring)
         kind = "primitive_timed" if checkpoint.exists() else "scripted"
-    return kind, make(kind, checkpoint)
+    return kind, make(kind, checkpoint, task=task)
 
 
 def main(argv=None) -> int:
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     sampler = EpisodeSampler(ds, {args.object: obj}, pattern_split=args.patterns, mix=False, task=demo_task)
     rng = np.random.default_rng(args.seed)
     name, grasp, spec = sampler.sample(rng, args.object)
-    kind, policy = make_policy(args.policy, args.checkpoint)
+    kind, policy = make_policy(args.policy, args.checkpoint, scenario.task)
 
     meshcat = None
     if args.meshcat or args.html:

@@ -27,21 +27,24 @@ table-top approach uses.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.geometry import Meshcat, SceneGraph
+from pydrake.geometry import Meshcat, ProximityProperties, RoleAssign, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import (BodyIndex, ModelInstanceIndex, PdControllerGains, PrismaticJoint, RevoluteJoint,
                                     SpatialInertia, UnitInertia)
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from graspgf_drake import hand_description as hd
+from graspgf_drake.atomic_file import atomic_write_text
 from graspgf_drake.model_paths import SHADOW_HAND_SDF, TABLE_SDF
 from graspgf_drake.poses import pose_to_vector, vector_to_pose
 from graspgf_drake.scenario import Scenario
@@ -67,8 +70,39 @@ def add_shadow_hand(plant: MultibodyPlant, scenario: Scenario) -> ModelInstanceI
     for name in hd.ACTUATED_JOINTS:
         if not plant.HasJointActuatorNamed(name, hand):
             raise RuntimeError(f"joint {name} has no actuator in {SHADOW_HAND_SDF}")
-        plant.GetJointActuatorByName(name, hand).set_controller_gains(PdControllerGains(p=scenario.finger_kp, d=scenario.finger_kd))
+        actuator = plant.GetJointActuatorByName(name, hand)
+        actuator.set_controller_gains(PdControllerGains(p=scenario.finger_kp, d=scenario.finger_kd))
+        if scenario.finger_effort_limit > 0:
+            thumb = name.startswith(hd.PREFIX + "TH")
+            actuator.set_effort_limit(scenario.thumb_effort_limit if thumb else scenario.finger_effort_limit)
     return hand
+
+
+def object_sdf_with_mass(obj, mass: float) -> Path:
+    """A copy of the object's SDF (beside it, so its mesh paths still resolve) with its mass set to
+    ``mass`` kg and its inertia scaled by the same factor (same shape, uniform density)."""
+    text = Path(obj.sdf_path).read_text()
+    factor = mass / float(obj.mass)
+
+    def scale(m):
+        return f"<{m.group(1)}>{float(m.group(2)) * factor:.9g}</{m.group(1)}>"
+
+    text = re.sub(r"<mass>([^<]+)</mass>", f"<mass>{mass:.9g}</mass>", text, count=1)
+    text = re.sub(r"<(i[xyz][xyz])>([^<]+)</i[xyz][xyz]>", scale, text)
+    path = Path(obj.sdf_path).with_name(f"model_mass_{mass:g}kg.sdf")
+    if not path.exists() or path.read_text() != text:
+        atomic_write_text(path, text)
+    return path
+
+
+def set_friction(plant: MultibodyPlant, scene_graph: SceneGraph, bodies, mu: float) -> None:
+    """Replace the Coulomb friction (static = dynamic = ``mu``) of every collision geometry of ``bodies``."""
+    inspector = scene_graph.model_inspector()
+    for body in bodies:
+        for gid in plant.GetCollisionGeometriesForBody(body):
+            props = ProximityProperties(inspector.GetProximityProperties(gid))
+            props.UpdateProperty("material", "coulomb_friction", CoulombFriction(mu, mu))
+            scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
 
 
 def add_floating_wrist(plant: MultibodyPlant, hand: ModelInstanceIndex, scenario: Scenario) -> ModelInstanceIndex:
@@ -318,9 +352,15 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) 
                          plant.GetFrameByName("rh_wrist", hand))
     object_instance = object_body_index = None
     if obj is not None:
-        object_instance = parser.AddModels(str(obj.sdf_path))[0]
+        sdf = obj.sdf_path if scenario.object_mass <= 0 else object_sdf_with_mass(obj, scenario.object_mass)
+        object_instance = parser.AddModels(str(sdf))[0]
         object_body_index = plant.GetBodyByName("object", object_instance).index()
     plant.Finalize()
+    if scenario.friction > 0:  # hand and object (the table keeps its SDF's)
+        bodies = [plant.get_body(i) for i in plant.GetBodyIndices(hand)]
+        if object_instance is not None:
+            bodies += [plant.get_body(i) for i in plant.GetBodyIndices(object_instance)]
+        set_friction(plant, scene_graph, bodies, scenario.friction)
 
     # Finger targets (18) -> hand desired state [q_d (18); v_d (18)] in actuator order.
     n_act = plant.num_actuated_dofs(hand)

@@ -3,6 +3,8 @@ end to end on one memq:// LCM (grasp and lift like the pure simulation; faults -
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
@@ -118,6 +120,9 @@ def setup():
     from systems.hardware_sim import sample_human_task
     obj = ObjectLibrary(cache_dir=".cache/objects").get("cylinder_000")
     scenario = load_scenario("ur10e.yaml")
+    # Deployment applies actions to the previous targets (systems.deploy.DEPLOY_ACTION_BASE): the
+    # pure simulation it is compared with uses the same rule.
+    scenario = dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, action_base="target"))
     task = sample_human_task(obj, np.random.default_rng(0))
     return scenario, obj, task
 

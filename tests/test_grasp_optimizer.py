@@ -11,7 +11,8 @@ import trimesh
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.grasps import energy as E
-from graspgf_drake.grasps.hand_kinematics import HandKinematics, matrix_to_quat, matrix_to_rot6d, quat_to_matrix
+from graspgf_drake.grasps.hand_kinematics import HandKinematics, matrix_to_quat, matrix_to_rot6d
+from graspgf_drake.torch_rotations import quat_to_matrix
 from graspgf_drake.grasps.optimizer import (HISTORY_TERMS, SynthesisConfig, sample_initial_poses,
                                             synthesize_grasps)
 

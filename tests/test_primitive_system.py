@@ -34,6 +34,9 @@ def test_primitive_runs_once_per_tick_not_per_plant_step(policy):
         ep.step()
     # 6 ticks of 25 ms = 150 plant steps of 1 ms; the policy ran at the ticks only.
     assert ep.gd.policy_system.calls == 6
+    # a^p comes from its own system's port (the residual policy's seam), also once per tick.
+    assert ep.gd.policy.primitive_system is not None and ep.gd.policy.primitive_system.calls == 6
+    assert ep.diagram.GetSubsystemByName("policy").HasInputPort("primitive_action")
     a = policy(ep.observation())
     assert a.shape == (18,) and np.max(np.abs(a)) == pytest.approx(1.0)
 

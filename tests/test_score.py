@@ -16,7 +16,8 @@ from graspgf_drake.score import checkpoint as ck
 from graspgf_drake.score.pointnet2 import PointNet2Config, SAConfig, ball_query, farthest_point_sample
 from graspgf_drake.score.primitive import PrimitivePolicy, primitive_action, score_to_action
 from graspgf_drake.score.sampling import sample_joints, sample_normalised
-from graspgf_drake.score.score_net import ScoreNet, ScoreNetConfig, quat_to_matrix
+from graspgf_drake.score.score_net import ScoreNet, ScoreNetConfig
+from graspgf_drake.torch_rotations import quat_to_matrix
 from graspgf_drake.score.sde import VPSDE, dsm_loss
 from graspgf_drake.score.synthetic import make_dataset, random_quat
 from graspgf_drake.score.train import TrainConfig, main, train

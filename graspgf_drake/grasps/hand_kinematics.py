@@ -19,6 +19,7 @@ import torch
 import trimesh
 
 from graspgf_drake import hand_description as hd
+from graspgf_drake.torch_rotations import quat_to_matrix
 
 #: Rotation inputs accepted by :meth:`HandKinematics.forward`: (B,6) two columns of R, (B,4) wxyz, (B,3,3).
 ROTATION_SHAPES = ((6,), (4,), (3, 3))
@@ -43,17 +44,6 @@ def rot6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
 def matrix_to_rot6d(rot: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) -> (..., 6), the inverse of :func:`rot6d_to_matrix` on rotation matrices."""
     return torch.cat([rot[..., :, 0], rot[..., :, 1]], dim=-1)
-
-
-def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
-    """(..., 4) quaternion [w, x, y, z] (normalised here) -> (..., 3, 3)."""
-    q = torch.nn.functional.normalize(q, dim=-1)
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-    ], dim=-1).reshape(q.shape[:-1] + (3, 3))
 
 
 def matrix_to_quat(rot: np.ndarray) -> np.ndarray:

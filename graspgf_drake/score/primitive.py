@@ -49,10 +49,6 @@ def _batch_np(x, dim: int, name: str) -> np.ndarray:
     return a.astype(np.float32, copy=False)
 
 
-def _normalised(q: np.ndarray) -> np.ndarray:
-    return (2.0 * (q - hd.ACTUATED_LOWER) / (hd.ACTUATED_UPPER - hd.ACTUATED_LOWER) - 1.0).astype(np.float32)
-
-
 def _inputs(joints_rad, wrist_pos, wrist_quat):
     q = _batch_np(joints_rad, N_JOINTS, "joints_rad")
     pos = _batch_np(wrist_pos, 3, "wrist_pos")
@@ -64,7 +60,7 @@ def _inputs(joints_rad, wrist_pos, wrist_quat):
         else:
             raise ValueError(f"wrist_pos/wrist_quat: batch {pos.shape[0]}/{quat.shape[0]} does not match "
                              f"joints_rad batch {b}")
-    return _normalised(q), pos, quat
+    return hd.normalise_joints(q).astype(np.float32), pos, quat
 
 
 @torch.inference_mode()

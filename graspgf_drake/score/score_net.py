@@ -27,6 +27,7 @@ from torch import nn
 from graspgf_drake import hand_description as hd
 from graspgf_drake.score.pointnet2 import Groups, PointNet2Config, PointNet2Encoder, build_groups, gather
 from graspgf_drake.score.sde import VPSDE
+from graspgf_drake.torch_rotations import quat_to_matrix
 
 N_JOINTS = len(hd.ACTUATED_JOINTS)
 
@@ -58,17 +59,6 @@ class ScoreNetConfig:
         d["pointnet"] = PointNet2Config.from_dict(d["pointnet"])
         d["fusion"] = tuple(int(w) for w in d["fusion"])
         return cls(**d)
-
-
-def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
-    """(B, 4) wxyz quaternions (normalised here) -> (B, 3, 3) rotation matrices."""
-    q = q / q.norm(dim=-1, keepdim=True)
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], dim=-1).reshape(-1, 3, 3)
 
 
 def project_to_wrist(cloud: torch.Tensor, wrist_pos: torch.Tensor, wrist_quat: torch.Tensor) -> torch.Tensor:

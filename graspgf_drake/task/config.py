@@ -30,6 +30,8 @@ class LiftTest:
 class TaskConfig:
     horizon: int = 50                 # policy ticks before the lift test
     action_scale: float = 0.05        # rad per unit action
+    # What the action is added to: "measured" joints (the released code) or the previous "target".
+    action_base: str = "measured"
     xy_range: float = 0.15            # object placement offset U(-r, r) in x and y (m)
     random_yaw: bool = True           # object turned by U(-pi, pi) about z
     reward_success: float = 1.0       # lambda_s
@@ -39,6 +41,8 @@ class TaskConfig:
     def validate(self) -> "TaskConfig":
         if self.horizon < 1:
             raise TaskConfigError(f"task field 'horizon' is {self.horizon}; expected >= 1")
+        if self.action_base not in ("measured", "target"):
+            raise TaskConfigError(f"task field 'action_base' is {self.action_base!r}; expected 'measured' or 'target'")
         for name in ("action_scale", "xy_range"):
             if not getattr(self, name) >= 0:
                 raise TaskConfigError(f"task field '{name}' is {getattr(self, name)}; expected >= 0")

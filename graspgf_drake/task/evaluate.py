@@ -68,16 +68,20 @@ def main(argv=None) -> None:
                     help="scripted / primitive_timed: act over the last K ticks")
     ap.add_argument("--no-collision-approach", action="store_true",
                     help="hand-object collision off until the lift test (upper reference)")
+    ap.add_argument("--scenario", type=Path, default=None,
+                    help="scenario YAML (station + task settings; default: the paper's task, floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
     ap.add_argument("--json", type=Path, default=None, help="write per-episode rows and the summary here")
     args = ap.parse_args(argv)
     from graspgf_drake.objects import ObjectLibrary
+    from graspgf_drake.scenario import load_scenario
 
+    scenario = load_scenario(args.scenario)
     ds = dsio.load(args.grasps)
     lib = ObjectLibrary(cache_dir=args.cache_dir)
     objects = {str(n): lib.get(str(n)) for n in ds.object_names}
-    policy = make_policy(args.policy, args.checkpoint, args.close_steps)  # horizon: the default scenario's
-    summary, rows = evaluate(ds, objects, policy, args.episodes, args.seed, args.patterns,
+    policy = make_policy(args.policy, args.checkpoint, args.close_steps, task=scenario.task)
+    summary, rows = evaluate(ds, objects, policy, args.episodes, args.seed, args.patterns, scenario=scenario,
                              collision_during_approach=not args.no_collision_approach)
     print(f"{args.grasps.name} [{args.policy}{', no collision' if args.no_collision_approach else ''}, "
           f"{args.patterns} patterns]: {summary.line()}")

@@ -30,6 +30,7 @@ class Observation:
     wrist_history: np.ndarray     # (5, 7) last 5 tick poses, oldest first
     cloud: np.ndarray             # (1024, 3) object cloud in W, captured at the episode start
     step: int                     # policy tick index, 0..T
+    primitive_action: np.ndarray | None = None  # (18,) a^p, where the Diagram computes it
 
     @property
     def joints_normalised(self) -> np.ndarray:

@@ -16,12 +16,23 @@ from graspgf_drake.task.action import ACTION_SCALE
 
 
 class CloseToJoints:
-    def __init__(self, goal: np.ndarray | None = None, close_steps: int = 10, horizon: int = 50):
+    """Targets along the straight line to ``goal`` over the last ``close_steps`` ticks.
+
+    ``action_base`` says what the action is added to (the task's ``action_base``): with
+    "measured" the action is the step from the measured joints to the next point of the line,
+    clipped to one action, so in contact the target stays within ``action_scale`` of the fingers."""
+
+    def __init__(self, goal: np.ndarray | None = None, close_steps: int = 10, horizon: int = 50,
+                 action_base: str = "target", action_scale: float = ACTION_SCALE):
         if close_steps < 1 or close_steps > horizon:
             raise ValueError(f"close_steps must be in [1, {horizon}], got {close_steps}")
+        if action_base not in ("measured", "target"):
+            raise ValueError(f"action_base must be 'measured' or 'target', got {action_base!r}")
         self.goal = None if goal is None else np.clip(np.asarray(goal, float), hd.ACTUATED_LOWER, hd.ACTUATED_UPPER)
         self.close_steps = close_steps
         self.horizon = horizon
+        self.action_base = action_base
+        self.action_scale = action_scale
 
     def reset(self, info: dict) -> None:
         if "goal_joints" in info:
@@ -32,8 +43,10 @@ class CloseToJoints:
             raise RuntimeError("CloseToJoints has no goal: pass goal= or reset({'goal_joints': ...})")
         remaining = self.horizon - obs.step
         if remaining > self.close_steps or remaining <= 0:
-            return np.zeros(len(hd.ACTUATED_JOINTS))
-        return np.clip((self.goal - obs.targets) / (ACTION_SCALE * remaining), -1.0, 1.0)
+            return np.zeros(len(hd.ACTUATED_JOINTS))  # hold (with "measured": targets at the fingers)
+        nxt = obs.targets + (self.goal - obs.targets) / remaining
+        base = obs.joints if self.action_base == "measured" else obs.targets
+        return np.clip((nxt - base) / self.action_scale, -1.0, 1.0)
 
 
 def power_grasp_posture(strength: float = 1.0) -> np.ndarray:
