@@ -12,6 +12,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 from graspgf_drake import hand_description as hd
+from graspgf_drake.visuals import link_color
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MODELS_DIR = REPO_ROOT / "models" / "sdf"
@@ -34,7 +35,8 @@ def _geometry_xml(geom) -> tuple[str, str]:
     raise TypeError(f"unknown geometry {geom!r}")
 
 
-def _link_xml(link: hd.Link, pose_xml: str) -> str:
+def _link_xml(link: hd.Link, pose_xml: str, visuals: list[str] | None = None, primitives: bool = True) -> str:
+    """A link; ``visuals`` (extra <visual> elements) with ``primitives=False`` replace the primitive visuals."""
     ixx, iyy, izz = link.inertia
     out = [f'    <link name="{link.name}">',
            f"      {pose_xml}",
@@ -51,10 +53,12 @@ def _link_xml(link: hd.Link, pose_xml: str) -> str:
                 "        <drake:proximity_properties>"
                 f"<drake:mu_dynamic>{hd.HAND_FRICTION:.6g}</drake:mu_dynamic>"
                 f"<drake:mu_static>{hd.HAND_FRICTION:.6g}</drake:mu_static></drake:proximity_properties>",
-                "      </collision>",
-                f'      <visual name="{link.name}_visual_{k}">', f"        <pose>{pose}</pose>",
-                f"        <geometry>{g}</geometry>",
-                f"        <material><diffuse>{_f(*link.color)}</diffuse></material>", "      </visual>"]
+                "      </collision>"]
+        if primitives:
+            out += [f'      <visual name="{link.name}_visual_{k}">', f"        <pose>{pose}</pose>",
+                    f"        <geometry>{g}</geometry>",
+                    f"        <material><diffuse>{_f(*link_color(link.name))}</diffuse></material>", "      </visual>"]
+    out += visuals or []
     out.append("    </link>")
     return "\n".join(out)
 
@@ -70,14 +74,20 @@ def _link_pose_xml() -> dict[str, str]:
     return poses
 
 
-def shadow_hand_sdf() -> str:
+def shadow_hand_sdf(visual_overrides: dict[str, list[str]] | None = None,
+                    keep_primitive_visuals: tuple[str, ...] = ()) -> str:
+    """The hand's SDF. ``visual_overrides`` (link -> <visual> XML, see graspgf_drake.visuals) replace
+    those links' primitive visuals (kept for links in ``keep_primitive_visuals``); collision is unchanged."""
+    visual_overrides = visual_overrides or {}
     poses = _link_pose_xml()
     parts = ['<?xml version="1.0"?>',
              "<!-- Right ShadowHand (E-series), written by graspgf_drake/model_writer.py from",
              "     graspgf_drake/hand_description.py. Do not edit by hand. -->",
              '<sdf version="1.9" xmlns:drake="http://drake.mit.edu">',
              '  <model name="shadow_hand">']
-    parts += [_link_xml(link, poses[link.name]) for link in hd.LINKS]
+    parts += [_link_xml(link, poses[link.name], visual_overrides.get(link.name),
+                        link.name not in visual_overrides or link.name in keep_primitive_visuals)
+              for link in hd.LINKS]
     for j in hd.JOINTS:
         if j.lower == j.upper:
             parts += [f'    <joint name="{j.name}" type="fixed">', f"      <parent>{j.parent}</parent>",
