@@ -58,9 +58,13 @@ def arm_base_transform(scenario: Scenario) -> RigidTransform:
     return RigidTransform(RollPitchYaw(r, p, yw), [x, y, z])
 
 
-def add_shadow_hand(plant: MultibodyPlant, scenario: Scenario) -> ModelInstanceIndex:
-    """Load the hand, couple each J1 to its J2 (SAP coupler) and set the finger PD gains."""
-    hand = Parser(plant).AddModels(str(SHADOW_HAND_SDF))[0]
+def add_shadow_hand(plant: MultibodyPlant, scenario: Scenario, visual_meshes: bool = False) -> ModelInstanceIndex:
+    """Load the hand, couple each J1 to its J2 (SAP coupler) and set the finger PD gains.
+
+    ``visual_meshes``: the ShadowHand meshes as visuals where the ``visual`` extra is installed
+    (graspgf_drake.visuals); collision and dynamics are the same either way."""
+    from graspgf_drake.visuals import hand_sdf
+    hand = Parser(plant).AddModels(str(hand_sdf(meshes=visual_meshes)))[0]
     for j1, j2 in hd.COUPLED_PAIRS:
         plant.AddCouplerConstraint(joint0=plant.GetJointByName(j1, hand), joint1=plant.GetJointByName(j2, hand),
                                    gear_ratio=1.0, offset=0.0)
@@ -308,7 +312,7 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) 
     plant.set_name("plant")
     parser = Parser(plant)
     parser.AddModels(str(TABLE_SDF))  # static: welded to the world at the origin, top at z = 0
-    hand = add_shadow_hand(plant, scenario)
+    hand = add_shadow_hand(plant, scenario, visual_meshes=meshcat is not None)
     if scenario.variant == "floating_wrist":
         wrist_instance = add_floating_wrist(plant, hand, scenario)
     else:
@@ -364,9 +368,9 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) 
     else:
         object_pose = b.AddNamedSystem("object_pose_output", ConstantPose())
 
-    if meshcat is not None:
-        from pydrake.visualization import AddDefaultVisualization
-        AddDefaultVisualization(b, meshcat=meshcat)
+    if meshcat is not None:  # a Meshcat, or a systems.visualization.MeshcatView (contact arrows, ...)
+        from systems.visualization import add_visualization
+        add_visualization(b, plant, scene_graph, meshcat, hand=hand, obj=object_instance)
 
     b.ExportInput(targets.get_input_port(), "finger_targets")
     if scenario.arm_command == "joint_position":

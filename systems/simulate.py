@@ -66,6 +66,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
     ap.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
     ap.add_argument("--html", type=Path, default=None, help="write a static HTML replay to this path")
+    ap.add_argument("--contact-forces", nargs="?", const="hand_object", default="off",
+                    choices=("off", "hand_object", "all"),
+                    help="draw contact forces in the view: hand-object contacts (the flag alone) or all")
     args = ap.parse_args(argv)
 
     from graspgf_drake.objects import ObjectLibrary
@@ -87,10 +90,9 @@ def main(argv=None) -> int:
 
     meshcat = None
     if args.meshcat or args.html:
-        from pydrake.geometry import Meshcat, MeshcatParams
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
-        target = spec.object_pose[:3]
-        meshcat.SetCameraPose(target + np.array([0.45, -0.45, 0.35]), target)
+        from systems.visualization import MeshcatView, frame_grasp
+        meshcat = MeshcatView.create(contact_forces=args.contact_forces)  # localhost only
+        frame_grasp(meshcat, spec.object_pose, spec.trajectory)
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     episode = GraspEpisode(scenario, obj, policy=policy, meshcat=meshcat)
@@ -104,7 +106,7 @@ def main(argv=None) -> int:
         meshcat.StopRecording()
         meshcat.PublishRecording()
         args.html.parent.mkdir(parents=True, exist_ok=True)
-        args.html.write_text(meshcat.StaticHtml())
+        args.html.write_text(meshcat.static_html())
         print(f"replay written to {args.html}", file=sys.stderr)
 
     print(f"object {name} ({lib.split_of(name)}), grasp #{grasp}, variant {scenario.variant}, policy {kind}")
