@@ -92,7 +92,8 @@ def main(argv=None) -> int:
     if args.meshcat or args.html:
         from systems.visualization import MeshcatView, frame_grasp
         meshcat = MeshcatView.create(contact_forces=args.contact_forces)  # localhost only
-        frame_grasp(meshcat, spec.object_pose, spec.trajectory)
+        frame_grasp(meshcat, spec.object_pose, spec.trajectory,
+                    avoid=scenario.arm_base_pose[:3] if scenario.variant == "ur10e" else None)  # the arm
         if args.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     episode = GraspEpisode(scenario, obj, policy=policy, meshcat=meshcat)

@@ -12,8 +12,8 @@ illustration geometry (and the hidden proximity layer) like Drake's ``AddDefault
 but no contact forces unless the view asks: Drake's contact visualiser draws every contact,
 the hand's own links and the table included, at 10 N per metre, which ran off the screen.
 :class:`ContactForceArrows` draws only hand-object contacts (``"all"`` for every contact), as arrows
-that end at the contact point, 1 cm per ``newtons_per_meter / 100`` N and never longer than
-``max_arrow_length``.
+that end at the contact point, |f| / ``newtons_per_meter`` long (2 cm per N by default) and never
+longer than ``max_arrow_length`` (6 cm).
 """
 
 from __future__ import annotations
@@ -108,11 +108,12 @@ def inject_view_settings(html: str, camera=None, show_axes: bool = False, show_g
 
 
 def frame_grasp(view, object_pose, wrist_poses=None, lift_height: float = 0.2, fov_deg: float = 75.0,
-                margin: float = 1.15):
+                margin: float = 1.1, avoid=None):
     """Point the camera at the object and the hand's grasp (the last wrist pose), from the side
     that shows the thumb and the fingers, with the lift above the object in view too.
 
-    Returns (camera position, target)."""
+    ``avoid``: a point (e.g. the UR10e's base) the camera keeps away from, so the arm does not
+    stand between the camera and the hand. Returns (camera position, target)."""
     from graspgf_drake.poses import vector_to_pose
 
     p_obj = np.asarray(object_pose, float)[:3]
@@ -120,8 +121,10 @@ def frame_grasp(view, object_pose, wrist_poses=None, lift_height: float = 0.2, f
     side = np.array([1.0, -1.0, 0.0])
     if wrist_poses is not None and len(wrist_poses):
         X = vector_to_pose(np.asarray(wrist_poses[-1], float))
-        pts += [X.translation(), X.translation() + lift_height * np.array([0, 0, 1.0])]
         R = X.rotation().matrix()
+        up = np.array([0, 0, lift_height])
+        for p in (X.translation() - 0.03 * R[:, 2], X.translation() + 0.18 * R[:, 2]):  # wrist .. fingertips
+            pts += [p, p + up]
         # Look across the palm from the thumb side: the thumb (+x_wrist) and the fingers' pads
         # (-y_wrist) face the camera.
         side = R[:, 0] - 0.5 * R[:, 1]
@@ -132,6 +135,11 @@ def frame_grasp(view, object_pose, wrist_poses=None, lift_height: float = 0.2, f
     if np.linalg.norm(side) < 1e-6:
         side = np.array([1.0, -1.0, 0.0])
     side /= np.linalg.norm(side)
+    if avoid is not None:  # the azimuth nearest the preferred side that looks away from `avoid`
+        away = np.asarray(avoid, float)[:3] - target
+        away = np.array([away[0], away[1], 0.0]) / max(np.linalg.norm(away[:2]), 1e-9)
+        cands = [np.array([np.cos(a), np.sin(a), 0.0]) for a in np.radians(np.arange(0, 360, 15))]
+        side = max(cands, key=lambda c: float(c @ side) - 3.0 * max(0.0, float(c @ away) + 0.3))
     d = side * np.cos(np.radians(30)) + np.array([0, 0, np.sin(np.radians(30))])
     dist = margin * radius / np.sin(np.radians(fov_deg) / 2)
     pos = target + dist * d
@@ -290,3 +298,29 @@ def screenshot(html: Path, png: Path, size=(800, 600), time_ms: int = 4000, time
     if not png.is_file():
         raise RuntimeError(f"chromium wrote no screenshot (exit {proc.returncode}): {proc.stderr[-2000:]}")
     return png
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Screenshot a Meshcat HTML replay in headless Chromium, e.g.\n"
+                                 "  python -m systems.simulate --html out/grasp.html\n"
+                                 "  python -m systems.visualization out/grasp.html out/grasp.png",
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("html", type=Path)
+    ap.add_argument("png", type=Path)
+    ap.add_argument("--size", type=int, nargs=2, default=(800, 600), metavar=("W", "H"))
+    ap.add_argument("--time-ms", type=int, default=4000,
+                    help="replay time before the shot, ms (past the end: the last frame; default 4000)")
+    ap.add_argument("--colours", type=int, default=0, help="quantise to this many colours (a small PNG); 0: off")
+    args = ap.parse_args(argv)
+    png = screenshot(args.html, args.png, size=tuple(args.size), time_ms=args.time_ms)
+    if args.colours:
+        from PIL import Image
+        Image.open(png).convert("RGB").quantize(args.colours).save(png, optimize=True)
+    print(f"wrote {png}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

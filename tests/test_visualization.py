@@ -95,6 +95,9 @@ def test_frame_grasp_looks_at_hand_and_object():
     assert 0.2 < np.linalg.norm(pos - target) < 1.0
     html = v.static_html()
     assert "set_camera_target" in html and '"Axes"], "visible", false' in html
+    base = np.array([0.0, -0.75, 0.0])  # the UR10e's: the camera looks from the other side
+    pos, target = vis.frame_grasp(v, obj, [grasp], avoid=base)
+    assert (pos - target)[:2] @ (base - target)[:2] < 0
 
 
 def _replay(cylinder, tmp_path, seconds=0.4):
