@@ -138,7 +138,7 @@ def _convert(src: Path, lm: LinkMesh, dst: Path) -> None:
     if lm.fit_tip_z is not None:
         v[:, 2] *= lm.fit_tip_z / v[:, 2].max()
     out = trimesh.Trimesh(vertices=v, faces=np.asarray(mesh.faces), process=True)
-    tmp = dst.with_suffix(".tmp")
+    tmp = dst.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(trimesh.exchange.obj.export_obj(out, include_normals=True, include_color=False,
                                                    include_texture=False, header=None))
     tmp.replace(dst)
@@ -185,7 +185,7 @@ def mesh_hand_sdf(cache_dir: Path = DEFAULT_CACHE) -> Path | None:
     text = model_writer.shadow_hand_sdf(visual_overrides=overrides)
     path = next(iter(files.values())).parent / "shadow_hand_visual.sdf"
     if not path.is_file() or path.read_text() != text:
-        tmp = path.with_suffix(".tmp")
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)
         tmp.replace(path)
     return path
