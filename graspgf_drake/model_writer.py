@@ -35,8 +35,8 @@ def _geometry_xml(geom) -> tuple[str, str]:
     raise TypeError(f"unknown geometry {geom!r}")
 
 
-def _link_xml(link: hd.Link, pose_xml: str, visuals: list[str] | None = None, primitives: bool = True) -> str:
-    """A link; ``visuals`` (extra <visual> elements) with ``primitives=False`` replace the primitive visuals."""
+def _link_xml(link: hd.Link, pose_xml: str, visuals: list[str] | None = None) -> str:
+    """A link; ``visuals`` (<visual> elements), when given, replace its primitive visuals."""
     ixx, iyy, izz = link.inertia
     out = [f'    <link name="{link.name}">',
            f"      {pose_xml}",
@@ -54,7 +54,7 @@ def _link_xml(link: hd.Link, pose_xml: str, visuals: list[str] | None = None, pr
                 f"<drake:mu_dynamic>{hd.HAND_FRICTION:.6g}</drake:mu_dynamic>"
                 f"<drake:mu_static>{hd.HAND_FRICTION:.6g}</drake:mu_static></drake:proximity_properties>",
                 "      </collision>"]
-        if primitives:
+        if visuals is None:
             out += [f'      <visual name="{link.name}_visual_{k}">', f"        <pose>{pose}</pose>",
                     f"        <geometry>{g}</geometry>",
                     f"        <material><diffuse>{_f(*link_color(link.name))}</diffuse></material>", "      </visual>"]
@@ -74,10 +74,9 @@ def _link_pose_xml() -> dict[str, str]:
     return poses
 
 
-def shadow_hand_sdf(visual_overrides: dict[str, list[str]] | None = None,
-                    keep_primitive_visuals: tuple[str, ...] = ()) -> str:
+def shadow_hand_sdf(visual_overrides: dict[str, list[str]] | None = None) -> str:
     """The hand's SDF. ``visual_overrides`` (link -> <visual> XML, see graspgf_drake.visuals) replace
-    those links' primitive visuals (kept for links in ``keep_primitive_visuals``); collision is unchanged."""
+    those links' primitive visuals; collision is the same."""
     visual_overrides = visual_overrides or {}
     poses = _link_pose_xml()
     parts = ['<?xml version="1.0"?>',
@@ -85,9 +84,7 @@ def shadow_hand_sdf(visual_overrides: dict[str, list[str]] | None = None,
              "     graspgf_drake/hand_description.py. Do not edit by hand. -->",
              '<sdf version="1.9" xmlns:drake="http://drake.mit.edu">',
              '  <model name="shadow_hand">']
-    parts += [_link_xml(link, poses[link.name], visual_overrides.get(link.name),
-                        link.name not in visual_overrides or link.name in keep_primitive_visuals)
-              for link in hd.LINKS]
+    parts += [_link_xml(link, poses[link.name], visual_overrides.get(link.name)) for link in hd.LINKS]
     for j in hd.JOINTS:
         if j.lower == j.upper:
             parts += [f'    <joint name="{j.name}" type="fixed">', f"      <parent>{j.parent}</parent>",
