@@ -2,203 +2,103 @@
 
 ``python -m systems.deploy --lcm-url URL --scenario ur10e.yaml [--goal-joints ... | --grasp FILE]``
 
-Like manipulation's ``MakeHardwareStation(hardware=True)``: the same controllers as in simulation
-(WristDifferentialIK, FingerTargetIntegrator, PolicySystem) with LCM subscribers and publishers in
-place of the plant, and a :class:`~systems.deploy_supervisor.DeploySupervisor` (safety layer + grasp
-lifecycle) between them::
-
-    TRACKER_WRIST_POSE, UR10E_STATUS, SHADOW_HAND_STATUS, OBJECT_CLOUD, ESTOP, HAND_RELEASE
-        -> LcmSubscriberSystems -> supervisor --wrist_pose--> WristDifferentialIK --arm_desired_state--+
-                                      |  ^ --finger_state, wrist_pose, wrist_history--> PolicySystem    |
-                                      |  +------------- policy_action ----------------------+           |
-                                      +--action--> FingerTargetIntegrator --finger_targets--> supervisor <+
-        supervisor --arm_command (5 ms)--> UR10E_COMMAND,  --hand_command (25 ms)--> SHADOW_HAND_COMMAND
-
-The default policy is :class:`~graspgf_drake.task.scripted.CloseToJoints` toward ``--goal-joints``,
-a grasp file's ``joints`` or :func:`~graspgf_drake.task.scripted.power_grasp_posture`; any
-FingerPolicy (``reset(info)``, ``__call__(obs)``) plugs in through :func:`build_deploy`.
-``--with-hardware-sim`` runs the hardware simulator in the same process on the same LCM (memq://).
+Builds the deploy Diagram (:mod:`systems.deploy_diagram`: the simulation's controllers, LCM in place
+of the plant, the safety layer between) and runs it in real time once both robots reported. The
+default policy is :class:`~graspgf_drake.task.scripted.CloseToJoints` toward ``--goal-joints``, a
+grasp file's ``joints`` (:mod:`systems.deploy_grasp_file`) or
+:func:`~graspgf_drake.task.scripted.power_grasp_posture` (:mod:`systems.deploy_policy`).
+``--with-hardware-sim`` runs the hardware simulator in the same process on the same LCM (memq://,
+:mod:`systems.loopback`).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from graspgf_drake.arm.wrist_tracking import WristDifferentialIK
-from graspgf_drake.scenario import Scenario
-from graspgf_drake.station import arm_base_transform
-from graspgf_drake.task.observation import split_finger_state
 from systems import lcm_messages as lm
-from systems.deploy_supervisor import DeploySupervisor, EpisodePolicy, LifecycleConfig, _SUBSCRIBED
-from systems.finger_controller import FingerTargetIntegrator
-from systems.lcm_interface import GatedLcmPublisher, add_subscribers, open_lcm, pump_until
-from systems.policy_system import FingerPolicy, PolicySystem
-from systems.safety import SafetyConfig
+from systems.cli import DATA, CliError, Parser, check_object_name, run
+# The deployment's pieces, importable from here as before (each lives in its own module).
+from systems.deploy_diagram import CONTROL_PERIOD, Deploy, build_deploy, wait_for_robots  # noqa: F401
+from systems.deploy_grasp_file import load_grasp_file  # noqa: F401
+from systems.deploy_policy import check_goal_joints, default_policy  # noqa: F401
+from systems.lcm_interface import URL_POLICY, LcmUrlError, check_lcm_url, open_lcm
 
 log = logging.getLogger("graspgf.deploy")
 
-CONTROL_PERIOD = 0.005
 
-
-@dataclass
-class Deploy:
-    diagram: Diagram
-    supervisor: DeploySupervisor
-    integrator: FingerTargetIntegrator
-    policy_system: PolicySystem
-    wrist_ik: WristDifferentialIK
-
-    def prepare(self, root_context) -> bool:
-        """Seed the finger targets with the hand's measured joints (call after Simulator.Initialize,
-        which copies the first received messages into the subscribers). False without a hand status:
-        the targets then start at zero, and nothing is sent before the hand reports anyway."""
-        sup_ctx = self.supervisor.GetMyContextFromRoot(root_context)
-        msg = self.supervisor.GetInputPort(lm.SHADOW_HAND_STATUS).Eval(sup_ctx)
-        try:
-            _, q, v = lm.decode_hand_status(msg)
-        except lm.MessageError as e:
-            log.warning("finger targets not seeded from the hand: %s", e)
-            return False
-        self.integrator.set_targets(self.integrator.GetMyMutableContextFromRoot(root_context),
-                                    split_finger_state(np.concatenate([q, v]))[0])
-        return True
-
-    def runtime(self, root_context):
-        return self.supervisor.runtime(root_context)
-
-
-def build_deploy(scenario: Scenario, lcm, policy: FingerPolicy, safety: SafetyConfig | None = None,
-                 lifecycle: LifecycleConfig | None = None, lcm_interface: bool = True,
-                 policy_info: dict | None = None) -> Deploy:
-    """The deploy Diagram for ``scenario`` (its arm base pose, policy and IK periods) on ``lcm``."""
-    if scenario.variant != "ur10e":
-        raise ValueError(f"deployment drives the UR10e: scenario variant must be 'ur10e', got {scenario.variant!r}")
-    from pydrake.systems.lcm import LcmInterfaceSystem
-
-    b = DiagramBuilder()
-    if lcm_interface:
-        b.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
-    subs = add_subscribers(b, lcm, _SUBSCRIBED)
-    X_WB = arm_base_transform(scenario)
-    sup = b.AddNamedSystem("supervisor", DeploySupervisor(
-        EpisodePolicy(policy), scenario.policy_dt, CONTROL_PERIOD,
-        safety or SafetyConfig(command_period=CONTROL_PERIOD), lifecycle, X_WB, policy_info))
-    ik = b.AddNamedSystem("wrist_differential_ik", WristDifferentialIK(X_WB, period=scenario.diff_ik_period))
-    integ = b.AddNamedSystem("finger_target_integrator", FingerTargetIntegrator(scenario.policy_dt))
-    pol = b.AddNamedSystem("policy", PolicySystem(sup.policy, scenario.policy_dt))
-    for ch, sub in subs.items():
-        b.Connect(sub.get_output_port(), sup.GetInputPort(ch))
-    b.Connect(sup.GetOutputPort("wrist_pose"), ik.GetInputPort("wrist_pose_desired"))
-    b.Connect(sup.GetOutputPort("arm_position_measured"), ik.GetInputPort("arm_position_measured"))
-    b.Connect(ik.GetOutputPort("arm_desired_state"), sup.GetInputPort("arm_desired_state"))
-    b.Connect(sup.GetOutputPort("action"), integ.GetInputPort("action"))
-    b.Connect(integ.GetOutputPort("finger_targets"), sup.GetInputPort("finger_targets"))
-    for port in ("finger_state", "wrist_pose", "wrist_history"):
-        b.Connect(sup.GetOutputPort(port), pol.GetInputPort(port))
-    b.Connect(integ.GetOutputPort("finger_targets"), pol.GetInputPort("finger_targets"))
-    b.Connect(pol.GetOutputPort("action"), sup.GetInputPort("policy_action"))
-    # Commands go out one millisecond after the supervisor computed them (publish events at a time
-    # see the state before that time's updates).
-    arm_pub = b.AddNamedSystem("pub_ur10e_command", GatedLcmPublisher(lm.UR10E_COMMAND, lcm, CONTROL_PERIOD, 0.001))
-    hand_pub = b.AddNamedSystem("pub_shadow_hand_command", GatedLcmPublisher(
-        lm.SHADOW_HAND_COMMAND, lcm, scenario.policy_dt, CONTROL_PERIOD + 0.001))
-    b.Connect(sup.GetOutputPort("arm_command"), arm_pub.get_input_port())
-    b.Connect(sup.GetOutputPort("hand_command"), hand_pub.get_input_port())
-    # The station's port names where they mean the same.
-    b.ExportOutput(sup.GetOutputPort("finger_state"), "finger_state")
-    b.ExportOutput(sup.GetOutputPort("wrist_pose"), "wrist_pose")
-    b.ExportOutput(integ.GetOutputPort("finger_targets"), "finger_targets")
-    b.ExportOutput(sup.GetOutputPort("arm_position_measured"), "arm_position_measured")
-    diagram = b.Build()
-    diagram.set_name("deploy")
-    return Deploy(diagram, sup, integ, pol, ik)
-
-
-def default_policy(goal_joints=None, close_steps: int = 10, horizon: int = 50):
-    """CloseToJoints toward ``goal_joints`` (default: the generic power grasp posture)."""
-    from graspgf_drake.task.scripted import CloseToJoints, power_grasp_posture
-    goal = power_grasp_posture() if goal_joints is None else np.asarray(goal_joints, dtype=float)
-    return CloseToJoints(goal=goal, close_steps=close_steps, horizon=horizon)
-
-
-def load_grasp_file(path) -> dict:
-    """A grasp file: .npz or .json with ``joints`` (18, rad, ACTUATED_JOINTS order) and optionally
-    ``wrist_pos`` (3) and ``wrist_quat`` (4, wxyz) of rh_wrist in the object frame."""
-    path = Path(path)
-    if path.suffix == ".json":
-        data = json.loads(path.read_text())
-    else:
-        with np.load(path) as z:
-            data = {k: z[k] for k in z.files}
-    if "joints" not in data:
-        raise ValueError(f"{path}: a grasp file needs 'joints' (18 values)")
-    joints = np.asarray(data["joints"], dtype=float)
-    if joints.shape != (18,) or not np.all(np.isfinite(joints)):
-        raise ValueError(f"{path}: 'joints' must be 18 finite radians, got shape {joints.shape}")
-    out = {"joints": joints}
-    for k, n in (("wrist_pos", 3), ("wrist_quat", 4)):
-        if k in data:
-            v = np.asarray(data[k], dtype=float)
-            if v.shape != (n,):
-                raise ValueError(f"{path}: '{k}' must have {n} values, got shape {v.shape}")
-            out[k] = v
-    return out
-
-
-def wait_for_robots(deploy_lcm, timeout: float) -> bool:
-    """Pump LCM until both robots' statuses were received (the IK and targets are seeded from them)."""
-    seen = set()
-    for ch in (lm.UR10E_STATUS, lm.SHADOW_HAND_STATUS):
-        deploy_lcm.Subscribe(ch, lambda data, ch=ch: seen.add(ch))
-    return pump_until(deploy_lcm, lambda: len(seen) == 2, timeout)
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m systems.deploy", description=__doc__.split("\n\n")[0])
-    p.add_argument("--lcm-url", default="memq://", help="LCM URL (default memq://: in-process only, so use it with "
-                   "--with-hardware-sim; never a multicast udpm:// address)")
+def _parser() -> Parser:
+    p = Parser(prog="python -m systems.deploy", description=__doc__.split("\n\n")[0])
+    p.add_argument("--lcm-url", default="memq://", help=f"LCM URL (default memq://: in-process only, so use it "
+                   f"with --with-hardware-sim). {URL_POLICY}")
+    p.add_argument("--allow-robot-network", action="store_true",
+                   help="allow an LCM URL that can reach other machines (the real robots' network)")
     p.add_argument("--scenario", default="ur10e.yaml", help="scenario YAML (ur10e variant)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--goal-joints", help="18 comma-separated radians (ACTUATED_JOINTS order) for CloseToJoints")
+    g.add_argument("--goal-joints", help="18 comma-separated finite radians (ACTUATED_JOINTS order) for CloseToJoints")
     g.add_argument("--grasp", help="grasp file (.npz/.json with 'joints', optional 'wrist_pos', 'wrist_quat')")
     p.add_argument("--close-steps", type=int, default=10, help="CloseToJoints closes over the last k of 50 ticks")
     p.add_argument("--duration", type=float, default=4.0, help="seconds to run")
     p.add_argument("--wait", type=float, default=10.0, help="seconds to wait for both robots' status")
     p.add_argument("--with-hardware-sim", action="store_true", help="run the hardware simulator in this process")
     p.add_argument("--object", default="cylinder_000", help="(with --with-hardware-sim) the object")
+    p.add_argument("--cache-dir", default=".cache/objects", help="(with --with-hardware-sim) object library cache")
     p.add_argument("--seed", type=int, default=0, help="(with --with-hardware-sim) seed of the human approach")
     p.add_argument("--log", help="record all LCM traffic to this LCM log file")
     return p
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    from graspgf_drake.scenario import load_scenario
+def _goal(args, grasp):
+    if args.goal_joints is None:
+        return grasp["joints"] if grasp else None
+    try:
+        values = [float(x) for x in args.goal_joints.split(",")]
+    except ValueError:
+        raise CliError(f"--goal-joints {args.goal_joints!r}: not comma-separated numbers") from None
+    try:
+        return check_goal_joints(values, "--goal-joints")
+    except ValueError as e:
+        raise CliError(str(e)) from None
+
+
+def _main(args) -> int:
+    from pydrake.systems.analysis import Simulator
+
+    from graspgf_drake.scenario import ScenarioError, load_scenario
     from systems.lcm_interface import LcmRecorder
 
-    scenario = load_scenario(args.scenario)
+    for name in ("duration", "wait"):
+        v = getattr(args, name)
+        if not (np.isfinite(v) and v >= 0):
+            raise CliError(f"--{name} {v}: must be a finite number of seconds >= 0")
+    if not 0 <= args.close_steps <= 50:
+        raise CliError(f"--close-steps {args.close_steps}: must be between 0 and 50")
+    lcm_url = args.lcm_url
+    try:
+        check_lcm_url(lcm_url, args.allow_robot_network)
+    except LcmUrlError as e:
+        raise CliError(f"--lcm-url: {e}") from None
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as e:
+        raise CliError(f"--scenario: {e}", DATA) from None
     grasp = load_grasp_file(args.grasp) if args.grasp else None
-    goal = (np.array([float(x) for x in args.goal_joints.split(",")]) if args.goal_joints
-            else grasp["joints"] if grasp else None)
-    if goal is not None and goal.shape != (18,):
-        raise SystemExit(f"--goal-joints needs 18 values, got {goal.size}")
+    goal = _goal(args, grasp)
     policy = default_policy(goal, args.close_steps)
-    lcm = open_lcm(args.lcm_url)
-    recorder = LcmRecorder(lcm, args.log) if args.log else None
+    obj = None
     if args.with_hardware_sim:
-        from systems.loopback import Loopback
         from graspgf_drake.objects import ObjectLibrary
-        from systems.hardware_sim import sample_human_task
-        obj = ObjectLibrary(cache_dir=".cache/objects").get(args.object)
+        lib = ObjectLibrary(cache_dir=args.cache_dir)
+        obj = lib.get(check_object_name(lib, args.object))
+    lcm = open_lcm(lcm_url, args.allow_robot_network)
+    try:
+        recorder = LcmRecorder(lcm, args.log) if args.log else None
+    except OSError as e:
+        raise CliError(f"--log {e}", DATA) from None
+    if obj is not None:
+        from systems.human_task import sample_human_task
+        from systems.loopback import Loopback
         wrist = None
         if grasp is not None and "wrist_pos" in grasp and "wrist_quat" in grasp:
             from graspgf_drake.grasps.verify import grasp_world_pose, object_rest_pose
@@ -212,8 +112,9 @@ def main(argv=None) -> int:
     else:
         dep = build_deploy(scenario, lcm, policy)
         if not wait_for_robots(lcm, args.wait):
-            raise SystemExit(f"no {lm.UR10E_STATUS} and {lm.SHADOW_HAND_STATUS} within {args.wait} s on {args.lcm_url}; "
-                             "is the robot driver (or python -m systems.hardware_sim) running on this URL?")
+            raise CliError(f"no valid {lm.UR10E_STATUS} and {lm.SHADOW_HAND_STATUS} within {args.wait} s on "
+                           f"{args.lcm_url}; is the robot driver (or python -m systems.hardware_sim) running on "
+                           "this URL?", DATA)
         sim = Simulator(dep.diagram)
         sim.set_target_realtime_rate(1.0)
         sim.Initialize()
@@ -224,7 +125,13 @@ def main(argv=None) -> int:
                  len(rt.monitor.rejections))
     if recorder is not None:
         recorder.close()
+        log.info("recorded %d messages to %s", recorder.count, args.log)
     return 0
+
+
+def main(argv=None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    return run(_parser(), _main, argv)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,9 @@
 """The deploy Diagram's one stateful decision maker: safety checks, grasp lifecycle, command filtering.
 
 :class:`DeploySupervisor` sits where the station's plant would be in simulation. Every
-``control_period`` (5 ms) it looks at the latest message of each LCM subscriber, lets the
-:class:`~systems.safety.SafetyMonitor` accept or reject what is new, advances the
+``control_period`` (5 ms) it drains the :class:`~systems.lcm_interface.LcmInbox` (every message that
+arrived since, as raw bytes, in arrival order), lets the :class:`~systems.safety.SafetyMonitor`
+accept or reject each one, advances the
 :class:`GraspLifecycle` at policy ticks, and computes the next UR10e command (from the
 differential-IK's ``arm_desired_state``) and, one control period after each policy tick, the next
 ShadowHand command (from the FingerTargetIntegrator's ``finger_targets``), both filtered by the
@@ -13,7 +14,7 @@ WAITING (for both statuses, the object cloud and a fresh wrist pose) -> APPROACH
 the fingers for ``horizon`` ticks) -> GRASPED (after the last tick, or earlier when the tracked wrist
 rises ``lift_detect_height`` above its lowest point: the flexion joints close ``squeeze`` rad more,
 as in the paper's lift test, then the targets are frozen) -> RELEASING (on HAND_RELEASE: the fingers
-open to the open-hand posture through the integrator) -> RELEASED. A newer OBJECT_CLOUD re-arms.
+open to the open-hand posture through the integrator) -> RELEASED. A cloud with a new utime re-arms.
 
 The policy (any FingerPolicy) is wrapped in :class:`EpisodePolicy`, because PolicySystem derives the
 tick from Diagram time while on hardware an episode starts whenever the inputs are ready.
@@ -35,13 +36,13 @@ from graspgf_drake.arm.kinematics import ArmKinematics
 from graspgf_drake.poses import pose_from_rigid_transform
 from graspgf_drake.task.observation import HISTORY, Observation
 from systems import lcm_messages as lm
-from systems.finger_controller import ACTION_SCALE, N_ACT
+from systems.finger_controller import ACTION_SCALE, LIFT_MASK, N_ACT
 from systems.safety import Mode, SafetyConfig, SafetyMonitor
 
 log = logging.getLogger("graspgf.deploy")
 
-_LIFT_MASK = np.array([n in hd.LIFT_CLOSE_JOINTS for n in hd.ACTUATED_JOINTS], dtype=float)
-_SUBSCRIBED = (lm.TRACKER_WRIST_POSE, lm.UR10E_STATUS, lm.SHADOW_HAND_STATUS, lm.OBJECT_CLOUD, lm.ESTOP,
+#: The channels the deploy side consumes.
+SUBSCRIBED = (lm.TRACKER_WRIST_POSE, lm.UR10E_STATUS, lm.SHADOW_HAND_STATUS, lm.OBJECT_CLOUD, lm.ESTOP,
                lm.HAND_RELEASE)
 
 
@@ -73,13 +74,13 @@ class GraspLifecycle:
         self.config = config or LifecycleConfig()
         self.phase = Phase.WAITING
         self.start_tick = 0          # the first policy tick of the episode
-        self.cloud_utime = 0
+        self.cloud_count = 0         # SafetyMonitor.cloud_count of the cloud the episode started with
         self.min_z = np.inf
         self.squeeze_left = 0.0
         self.released_count = 0
 
-    def start(self, tick: int, cloud_utime: int, wrist_z: float) -> None:
-        self.phase, self.start_tick, self.cloud_utime = Phase.APPROACH, tick, cloud_utime
+    def start(self, tick: int, cloud_count: int, wrist_z: float) -> None:
+        self.phase, self.start_tick, self.cloud_count = Phase.APPROACH, tick, cloud_count
         self.min_z, self.squeeze_left = wrist_z, 0.0
         log.info("episode started at tick %d", tick)
 
@@ -115,7 +116,7 @@ class GraspLifecycle:
         if self.phase is Phase.APPROACH:
             return np.asarray(policy_action(), dtype=float)
         if self.phase is Phase.GRASPED and self.squeeze_left > 0.0:
-            return _LIFT_MASK * min(self.squeeze_left, ACTION_SCALE) / ACTION_SCALE
+            return LIFT_MASK * min(self.squeeze_left, ACTION_SCALE) / ACTION_SCALE
         if self.phase is Phase.RELEASING:
             return np.clip((self.config.open_posture - targets) / ACTION_SCALE, -1.0, 1.0)
         return np.zeros(N_ACT)
@@ -145,8 +146,8 @@ class EpisodePolicy:
 class _Runtime:
     """Everything the supervisor remembers (its abstract state; deep-copied with the Context)."""
 
-    def __init__(self, safety: SafetyConfig, lifecycle: LifecycleConfig):
-        self.monitor = SafetyMonitor(safety)
+    def __init__(self, safety: SafetyConfig, lifecycle: LifecycleConfig, wrist_position=None):
+        self.monitor = SafetyMonitor(safety, wrist_position)
         self.lifecycle = GraspLifecycle(lifecycle)
         self.mode, self.reason = Mode.STARTUP, "not started"
         self.wrist_out: np.ndarray | None = None
@@ -159,7 +160,9 @@ class _Runtime:
 
 
 class DeploySupervisor(LeafSystem):
-    def __init__(self, policy: EpisodePolicy, policy_dt: float = 0.025, control_period: float = 0.005,
+    """``inbox``: the LcmInbox of :data:`SUBSCRIBED` (the supervisor's only view of LCM)."""
+
+    def __init__(self, policy: EpisodePolicy, inbox, policy_dt: float = 0.025, control_period: float = 0.005,
                  safety: SafetyConfig | None = None, lifecycle: LifecycleConfig | None = None, X_WB=None,
                  policy_info: dict | None = None):
         super().__init__()
@@ -167,13 +170,13 @@ class DeploySupervisor(LeafSystem):
         if abs(ratio - round(ratio)) > 1e-9:
             raise ValueError(f"policy_dt ({policy_dt}) must be a multiple of control_period ({control_period})")
         self.policy = policy
+        self.inbox = inbox
         self.policy_dt, self.control_period = policy_dt, control_period
         self._info = dict(policy_info or {})
-        self._kin = ArmKinematics(X_WB)
+        self._kin = kin = ArmKinematics(X_WB)
         safety = safety or SafetyConfig(command_period=control_period)
-        self._state = self.DeclareAbstractState(AbstractValue.Make(_Runtime(safety, lifecycle or LifecycleConfig())))
-        self._msg = {ch: self.DeclareAbstractInputPort(ch, AbstractValue.Make(lm.CHANNEL_TYPES[ch]()))
-                     for ch in _SUBSCRIBED}
+        fk = lambda q: kin.wrist_pose(q).translation()  # noqa: E731 - a function, shared by deep copies
+        self._state = self.DeclareAbstractState(AbstractValue.Make(_Runtime(safety, lifecycle or LifecycleConfig(), fk)))
         self._arm_desired = self.DeclareVectorInputPort("arm_desired_state", 12)
         self._targets = self.DeclareVectorInputPort("finger_targets", N_ACT)
         self._policy_action = self.DeclareVectorInputPort("policy_action", N_ACT)
@@ -181,14 +184,14 @@ class DeploySupervisor(LeafSystem):
         self.DeclareVectorOutputPort("wrist_pose", 7, self._calc_wrist, state_dep)
         self.DeclareVectorOutputPort("wrist_history", 7 * HISTORY, self._calc_history, state_dep)
         self.DeclareVectorOutputPort("finger_state", 44, self._calc_finger_state, state_dep)
-        self.DeclareVectorOutputPort(
-            "arm_position_measured", 6, self._calc_arm_q,
-            {self.abstract_state_ticket(self._state), self.input_port_ticket(self._msg[lm.UR10E_STATUS].get_index())})
+        self.DeclareVectorOutputPort("arm_position_measured", 6, self._calc_arm_q, state_dep)
         self.DeclareVectorOutputPort("action", N_ACT, self._calc_action)
         self.DeclareAbstractOutputPort("arm_command", lambda: AbstractValue.Make(None), self._calc_arm_msg, state_dep)
         self.DeclareAbstractOutputPort("hand_command", lambda: AbstractValue.Make(None), self._calc_hand_msg,
                                        state_dep)
         self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
+        # At Simulator.Initialize: take in what arrived so far (the statuses seed the IK and targets).
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._take_in_only)
 
     # --- helpers for callers ---------------------------------------------------------------------
     def runtime(self, context) -> _Runtime:
@@ -200,21 +203,32 @@ class DeploySupervisor(LeafSystem):
         return context.get_abstract_state(self._state).get_value()
 
     # --- the tick --------------------------------------------------------------------------------
+    def _take_in(self, rt: _Runtime, now: float) -> None:
+        messages, overflowed = self.inbox.drain()
+        mon = rt.monitor
+        for ch in overflowed:
+            mon.inbox_overflow(ch, now)
+        for ch, data in messages:
+            mon.receive(ch, data, now)
+
+    def _take_in_only(self, context, state) -> EventStatus:
+        rt: _Runtime = copy.deepcopy(context.get_abstract_state(self._state).get_value())
+        self._take_in(rt, context.get_time())
+        state.get_mutable_abstract_state(self._state).set_value(rt)
+        return EventStatus.Succeeded()
+
     def _update(self, context, state) -> EventStatus:
         now = context.get_time()
         rt: _Runtime = copy.deepcopy(context.get_abstract_state(self._state).get_value())
         mon = rt.monitor
-        for ch in _SUBSCRIBED:
-            msg = self._msg[ch].Eval(context)
-            if mon.is_new(ch, msg):
-                mon.receive(ch, msg, now)
+        self._take_in(rt, now)
         mode, reason = mon.mode(now)
         if (mode, reason) != (rt.mode, rt.reason) and mode is not rt.mode:
             log.log(logging.INFO if mode is Mode.ACTIVE else logging.WARNING,
                     "t=%.3f s: mode %s -> %s (%s)", now, rt.mode.value, mode.value, reason)
         rt.mode, rt.reason = mode, reason
-        if mode is Mode.ACTIVE or rt.wrist_out is None:
-            rt.wrist_out = mon.wrist_pose.copy() if mon.wrist_pose is not None else self._measured_wrist(mon)
+        if rt.wrist_out is not None or mon.arm_q is not None:
+            rt.wrist_out = mon.wrist_target(now, None if rt.wrist_out is not None else self._measured_wrist(mon))
 
         k = now / self.policy_dt
         tick = int(round(k))
@@ -235,11 +249,11 @@ class DeploySupervisor(LeafSystem):
         if rt.wrist_out is None:
             return
         z = float(rt.wrist_out[2])
-        if lc.phase is Phase.RELEASED and mon.cloud_utime > lc.cloud_utime:
+        if lc.phase is Phase.RELEASED and mon.cloud_count > lc.cloud_count:
             lc.phase = Phase.WAITING
         if lc.phase is Phase.WAITING:
-            if rt.mode is Mode.ACTIVE and mon.cloud is not None and mon.cloud_utime > lc.cloud_utime:
-                lc.start(tick, mon.cloud_utime, z)  # the integrator's first policy call is this tick
+            if rt.mode is Mode.ACTIVE and mon.cloud is not None and mon.cloud_count > lc.cloud_count:
+                lc.start(tick, mon.cloud_count, z)  # the integrator's first policy call is this tick
                 self.policy.begin(tick, mon.cloud, dict(self._info))
                 rt.history[:] = rt.wrist_out
             return
@@ -265,23 +279,22 @@ class DeploySupervisor(LeafSystem):
         out.SetFromVector(np.zeros(44) if mon.hand_q is None else np.concatenate([mon.hand_q, mon.hand_v]))
 
     def _calc_arm_q(self, context, out: BasicVector):
-        """The accepted UR10e position; before the first update, the status message itself (seeds the IK)."""
+        """The accepted UR10e position (NaN before the first valid status: the IK refuses to start)."""
         mon = self._rt(context).monitor
-        if mon.arm_q is not None:
-            out.SetFromVector(mon.arm_q)
-            return
-        msg = self._msg[lm.UR10E_STATUS].Eval(context)
-        try:
-            out.SetFromVector(lm.decode_arm_status(msg)[1])
-        except lm.MessageError:
-            out.SetFromVector(np.full(6, np.nan))  # the IK refuses to initialise without a status
+        out.SetFromVector(np.full(6, np.nan) if mon.arm_q is None else mon.arm_q)
 
     def _calc_action(self, context, out: BasicVector):
         rt = self._rt(context)
         if rt.mode is not Mode.ACTIVE:
             out.SetFromVector(np.zeros(N_ACT))
             return
-        out.SetFromVector(rt.lifecycle.action(self._targets.Eval(context), lambda: self._policy_action.Eval(context)))
+        a = np.asarray(rt.lifecycle.action(self._targets.Eval(context), lambda: self._policy_action.Eval(context)),
+                       dtype=float)
+        if a.shape != (N_ACT,) or not np.all(np.isfinite(a)):
+            log.error("t=%.3f s: the policy's action is non-finite or wrong-size (%s); the fingers hold",
+                      context.get_time(), a)
+            a = np.zeros(N_ACT)
+        out.SetFromVector(a)
 
     def _calc_arm_msg(self, context, out):
         rt = self._rt(context)

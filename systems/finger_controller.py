@@ -19,7 +19,8 @@ from graspgf_drake import hand_description as hd
 
 ACTION_SCALE = 0.05
 N_ACT = len(hd.ACTUATED_JOINTS)
-_LIFT_MASK = np.array([n in hd.LIFT_CLOSE_JOINTS for n in hd.ACTUATED_JOINTS], dtype=float)
+#: 1 for the flexion joints the lift test closes (hand_description.LIFT_CLOSE_JOINTS), 0 elsewhere.
+LIFT_MASK = np.array([n in hd.LIFT_CLOSE_JOINTS for n in hd.ACTUATED_JOINTS], dtype=float)
 
 
 class ActionError(ValueError):
@@ -63,7 +64,7 @@ class FingerTargetIntegrator(LeafSystem):
 
     def begin_lift(self, context, delta: float = hd.LIFT_CLOSE_DELTA) -> None:
         """Close the flexion joints by ``delta`` and ignore actions from now on."""
-        t = self.targets(context) + delta * _LIFT_MASK
+        t = self.targets(context) + delta * LIFT_MASK
         context.SetDiscreteState(self._state, np.concatenate(
             [np.clip(t, hd.ACTUATED_LOWER, hd.ACTUATED_UPPER), [1.0]]))
 

@@ -200,7 +200,7 @@ def test_stale_tracker_holds_then_resumes(setup):
 
 @pytest.mark.parametrize("channel, kind, reason", [
     (lm.TRACKER_WRIST_POSE, "nan", "NaN"),
-    (lm.TRACKER_WRIST_POSE, "old_utime", "out of order"),
+    (lm.TRACKER_WRIST_POSE, "old_utime", ("out of order", "ahead of the channel's clock")),  # then re-synced
     (lm.UR10E_STATUS, "wrong_length", "expected 6 entries"),
     (lm.SHADOW_HAND_STATUS, "nan", "NaN"),
 ])
@@ -210,9 +210,9 @@ def test_bad_messages_are_rejected_and_never_reach_a_command(setup, channel, kin
     seen = []
     lb.run_until(0.9, lambda l: seen.append(l.runtime().mode))
     rej = lb.runtime().monitor.rejections
-    assert rej and all(r.channel == channel and reason in r.reason for r in rej), rej
-    if channel != lm.TRACKER_WRIST_POSE or kind == "nan":  # 0.2 s of bad input: the watchdog holds
-        assert Mode.HOLD in seen
+    reasons = reason if isinstance(reason, tuple) else (reason,)
+    assert rej and all(r.channel == channel and any(x in r.reason for x in reasons) for r in rej), rej
+    assert Mode.HOLD in seen  # 0.2 s of bad input: the watchdog holds
     assert lb.runtime().mode is Mode.ACTIVE  # resumed on fresh input
     _check_commands_within_limits(lb)
 
