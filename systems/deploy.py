@@ -86,17 +86,18 @@ def _main(args) -> int:
     grasp = load_grasp_file(args.grasp) if args.grasp else None
     goal = _goal(args, grasp)
     policy = default_policy(goal, args.close_steps)
-    obj = None
+    lib = None
     if args.with_hardware_sim:
         from graspgf_drake.objects import ObjectLibrary
         lib = ObjectLibrary(cache_dir=args.cache_dir)
-        obj = lib.get(check_object_name(lib, args.object))
+        check_object_name(lib, args.object)
     lcm = open_lcm(lcm_url, args.allow_robot_network)
     try:
         recorder = LcmRecorder(lcm, args.log) if args.log else None
     except OSError as e:
         raise CliError(f"--log {e}", DATA) from None
-    if obj is not None:
+    if lib is not None:
+        obj = lib.get(args.object)
         from systems.human_task import sample_human_task
         from systems.loopback import Loopback
         wrist = None

@@ -129,6 +129,7 @@ class EpisodePolicy:
         self.policy = policy
         self.start_step = 0
         self.cloud = np.zeros((1024, 3))
+        self.refused = 0  # actions refused as non-finite or wrong-size
 
     def begin(self, start_step: int, cloud: np.ndarray, info: dict) -> None:
         self.start_step, self.cloud = start_step, cloud
@@ -138,9 +139,15 @@ class EpisodePolicy:
         self.policy.reset(info)
 
     def __call__(self, obs: Observation) -> np.ndarray:
+        """The policy's action; a non-finite or wrong-size one is refused (zeros: the fingers hold)."""
         obs.step = obs.step - self.start_step
         obs.cloud = self.cloud
-        return self.policy(obs)
+        a = np.asarray(self.policy(obs), dtype=float)
+        if a.shape != (N_ACT,) or not np.all(np.isfinite(a)):
+            self.refused += 1
+            log.error("policy action refused (non-finite or wrong size %s): the fingers hold", a.shape)
+            return np.zeros(N_ACT)
+        return a
 
 
 class _Runtime:

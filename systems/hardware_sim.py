@@ -94,12 +94,13 @@ def _main(args) -> int:
     except ScenarioError as e:
         raise CliError(f"--scenario: {e}", DATA) from None
     lib = ObjectLibrary(cache_dir=args.cache_dir)
-    obj = lib.get(check_object_name(lib, args.object))
+    check_object_name(lib, args.object)
     lcm = open_lcm(args.lcm_url, args.allow_robot_network)
     try:
         recorder = LcmRecorder(lcm, args.log) if args.log else None
     except OSError as e:
         raise CliError(f"--log {e}", DATA) from None
+    obj = lib.get(args.object)
     task = sample_human_task(obj, np.random.default_rng(args.seed))
     hw = build_hardware_sim(scenario, obj, lcm, task, faults)
     sim = Simulator(hw.diagram)
