@@ -35,3 +35,47 @@ def atomic_write(path: str | Path, suffix: str = ".tmp") -> Iterator[BinaryIO]:
 def atomic_write_text(path: str | Path, text: str) -> None:
     with atomic_write(path) as f:
         f.write(text.encode())
+
+
+class LockedError(RuntimeError):
+    """Another process holds the lock on this output."""
+
+
+@contextmanager
+def exclusive_lock(path: str | Path) -> Iterator[Path]:
+    """Hold an exclusive lock on ``<path>.lock`` for the block, or raise LockedError at once.
+
+    The lock is ``flock`` on the lock file: the kernel releases it when the holder exits or is
+    killed, so a killed run leaves no stale lock (the empty lock file itself may stay).
+    """
+    import fcntl
+
+    path = Path(path)
+    lock = path.with_name(path.name + ".lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise LockedError(f"{path}: another run is writing this output (lock {lock} is held)") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield lock
+    finally:
+        os.close(fd)
+
+
+def stale_temporaries(path: str | Path) -> list[Path]:
+    """Temporary files that :func:`atomic_write` of ``path`` (or of ``<path>.<anything>``) left behind
+    when its process was killed: ``<name>.<random>.tmp[...]`` in the target's folder. Only remove them
+    while holding :func:`exclusive_lock` on ``path`` (a running writer's temporary looks the same)."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        return []
+    return sorted(p for p in path.parent.glob(glob_escape(path.name) + ".*.tmp*") if p.is_file())
+
+
+def glob_escape(name: str) -> str:
+    import glob
+    return glob.escape(name)

@@ -339,5 +339,8 @@ def test_cli_writes_checkpoint_and_plot(tmp_path):
     assert (tmp_path / "run" / "last.pt").is_file() and (tmp_path / "run" / "loss.png").stat().st_size > 1000
     model, cfg = ck.load_score_model(tmp_path / "run" / "last.pt")
     assert cfg == ScoreNetConfig()
-    with pytest.raises(gds.DatasetError):
+    with pytest.raises(SystemExit) as e:  # one line and exit 1 (tests/test_cli_errors.py); --debug raises
         main(["--data", str(tmp_path / "nope.npz"), "--out", str(tmp_path / "run2")])
+    assert e.value.code == 1
+    with pytest.raises(gds.DatasetError):
+        main(["--data", str(tmp_path / "nope.npz"), "--out", str(tmp_path / "run2"), "--debug"])

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspgf_drake.atomic_file import atomic_write_text
+from graspgf_drake.atomic_file import atomic_write_text, exclusive_lock, stale_temporaries
 from graspgf_drake.grasps import dataset as dsio
 from graspgf_drake.trajectories.quaternion import angle_between
 
@@ -126,17 +126,40 @@ def process_object_safely(name: str, cache_dir: str, settings: SynthesisSettings
 
 
 class SplitWriter:
-    """The output data set + progress file; merges one object's result at a time, atomically."""
+    """The output data set + progress file; merges one object's result at a time, atomically.
 
-    def __init__(self, out: Path):
+    ``lock=True`` (what :func:`run` does) takes an exclusive lock on the output first, so two runs
+    on the same file cannot both write (the second raises LockedError), and then removes the
+    temporary files that killed runs left next to it. ``close()`` releases the lock.
+    """
+
+    def __init__(self, out: Path, lock: bool = False):
         self.out = Path(out)
         self.progress_path = self.out.with_name(self.out.name + ".progress.json")
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.ds = dsio.load(self.out) if self.out.exists() else dsio.GraspDataset.empty()
-        self.progress = json.loads(self.progress_path.read_text()) if self.progress_path.exists() else {"objects": {}}
+        self._lock = None
+        self.removed_temporaries: list[Path] = []
+        if lock:
+            self._lock = exclusive_lock(self.out)
+            self._lock.__enter__()
+            for tmp in stale_temporaries(self.out):
+                tmp.unlink(missing_ok=True)
+                self.removed_temporaries.append(tmp)
+        try:
+            self.ds = dsio.load(self.out) if self.out.exists() else dsio.GraspDataset.empty()
+            self.progress = (json.loads(self.progress_path.read_text()) if self.progress_path.exists()
+                             else {"objects": {}})
+        except BaseException:
+            self.close()
+            raise
         # An object whose grasps reached the data file is done even if the progress write was lost.
         for name in self.ds.object_names:
             self.progress["objects"].setdefault(str(name), {"n_kept": int(len(self.ds.grasps_of(name)))})
+
+    def close(self) -> None:
+        if self._lock is not None:
+            self._lock.__exit__(None, None, None)
+            self._lock = None
 
     def done(self, name: str) -> bool:
         """Processed already; an object that failed with an error is tried again on a rerun."""
@@ -180,7 +203,10 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
         quiet: bool = False) -> SplitWriter:
     from tqdm import tqdm
 
-    writer = SplitWriter(out)
+    writer = SplitWriter(out, lock=True)  # LockedError if another run writes ``out``; released below
+    if writer.removed_temporaries and not quiet:
+        print(f"removed {len(writer.removed_temporaries)} temporary file(s) of killed runs next to {out}",
+              file=sys.stderr)
     todo = [n for n in names if not writer.done(n)]
     bar = tqdm(total=len(names), initial=len(names) - len(todo), desc=f"grasps -> {out.name}", unit="obj",
                disable=quiet, file=sys.stderr)
@@ -204,6 +230,7 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
         if pool is not None:
             pool.terminate()
         bar.close()
+        writer.close()
     elapsed = time.perf_counter() - t0
     if not quiet:
         print(summary_text(writer, elapsed, workers), file=sys.stderr)
@@ -228,15 +255,17 @@ def summary_text(writer: SplitWriter, elapsed: float, workers: int) -> str:
             f"{verified / cpu_min:.2f} verified/CPU-min this run; grasps per object histogram {per_obj.tolist()}")
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+def main(argv=None) -> int:
+    prog = "python -m graspgf_drake.grasps.synthesize"
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.error = lambda message: ap.exit(2, f"{prog}: error: {message} (see --help)\n")  # one line
     ap.add_argument("--split", choices=("train", "seen_unseen", "unseen_category"), default="train")
     ap.add_argument("--objects", type=int, default=None, help="first N objects of the split (default: all)")
     ap.add_argument("--start", type=int, default=0, help="skip the first START objects of the split")
     ap.add_argument("--names", nargs="*", default=None, help="explicit object names instead of a split")
     ap.add_argument("--quick", action="store_true", help="the quick set: a few easy objects, small budgets")
-    ap.add_argument("--out", type=Path, required=True, help="output .npz (resumed if it exists)")
+    ap.add_argument("--out", type=Path, required=True, help="output .npz (resumed if it exists; locked while running)")
     ap.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE, help="object cache folder")
     ap.add_argument("--candidates", type=int, default=SynthesisSettings.candidates)
     ap.add_argument("--iterations", type=int, default=SynthesisSettings.iterations)
@@ -246,24 +275,45 @@ def main(argv=None) -> None:
     ap.add_argument("--workers", type=int, default=1, help="processes (each builds its own Drake Diagrams)")
     ap.add_argument("--plots", type=Path, default=None,
                     help="write per-object energy curves and a contact sheet of the kept grasps here")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     args = ap.parse_args(argv)
+    for name, low in (("objects", 0), ("start", 0), ("candidates", 1), ("iterations", 1), ("verify_max", 1),
+                      ("keep", 1), ("workers", 1)):
+        v = getattr(args, name)
+        if v is not None and v < low:
+            ap.error(f"--{name.replace('_', '-')} {v}: must be >= {low}")
+    from graspgf_drake.atomic_file import LockedError
     from graspgf_drake.objects import ObjectLibrary, quick_object_names
 
-    lib = ObjectLibrary(cache_dir=args.cache_dir)
-    if args.quick:
-        names = quick_object_names()[:3]
-        settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, seed=args.seed)
-    else:
-        names = args.names or interleave_categories(lib.names(args.split), lib.category_of)
-        settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep,
-                                     max(args.keep, 8), args.seed)
-    if args.plots:
-        settings.plot_dir = str(args.plots)
-    names = names[args.start:]
-    if args.objects is not None:
-        names = names[:args.objects]
-    run(names, args.out, args.cache_dir, settings, workers=args.workers)
+    try:
+        lib = ObjectLibrary(cache_dir=args.cache_dir)
+        if args.names is not None:
+            if not args.names:
+                ap.error("--names: give at least one object name")
+            known = set(lib.all_names())
+            unknown = [n for n in args.names if n not in known]
+            if unknown:
+                ap.error(f"--names: no such object(s) in the library: {', '.join(unknown)}")
+        if args.quick:
+            names = quick_object_names()[:3]
+            settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, seed=args.seed)
+        else:
+            names = args.names or interleave_categories(lib.names(args.split), lib.category_of)
+            settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep,
+                                         max(args.keep, 8), args.seed)
+        if args.plots:
+            settings.plot_dir = str(args.plots)
+        names = names[args.start:]
+        if args.objects is not None:
+            names = names[:args.objects]
+        run(names, args.out, args.cache_dir, settings, workers=args.workers)
+    except (LockedError, ValueError, OSError) as e:
+        if args.debug:
+            raise
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 1
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

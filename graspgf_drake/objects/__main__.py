@@ -25,12 +25,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--list", metavar="SPLIT", choices=SPLITS + ("all",), help="print the names in SPLIT")
     parser.add_argument("--build", metavar="N", type=int, help="build and cache the first N objects of --split")
     parser.add_argument("--split", choices=SPLITS + ("all",), default="all", help="split used by --build")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    parser.error = lambda message: parser.exit(2, f"{parser.prog}: error: {message} (see --help)\n")  # one line
     args = parser.parse_args(argv)
+    if args.build is not None and args.build < 0:
+        parser.error(f"--build {args.build}: the number of objects must be >= 0")
+    if args.instances < 0:
+        parser.error(f"--instances {args.instances}: must be >= 0")
     if args.list is None and args.build is None:
         parser.print_help()
         return 0
-    lib = ObjectLibrary(args.cache_dir, seed=args.seed, instances_per_category=args.instances,
-                        include_ycb=not args.no_ycb, folders=args.folder)
+    try:
+        lib = ObjectLibrary(args.cache_dir, seed=args.seed, instances_per_category=args.instances,
+                            include_ycb=not args.no_ycb, folders=args.folder)
+    except (ValueError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 1
 
     def names(split: str) -> list[str]:
         return lib.all_names() if split == "all" else lib.names(split)

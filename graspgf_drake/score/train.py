@@ -269,7 +269,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output folder (last.pt, loss.png); resumed if present")
     p.add_argument("--epochs", type=int, default=100)
     p.add_argument("--batch-size", type=int, default=256)
-    p.add_argument("--lr", type=float, default=2e-4)
+    p.add_argument("--lr", type=float, default=None,
+                   help="Adam learning rate (default 2e-4; when resuming, the checkpoint's; another one is refused)")
     p.add_argument("--ema", type=float, default=0.999)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
@@ -280,16 +281,51 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--joint-encoding", default="raw", choices=("raw", "sincos"))
     p.add_argument("--no-resume", action="store_true", help="start afresh even if OUT/last.pt exists")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     return p
 
 
 def main(argv: list[str] | None = None) -> TrainResult:
-    a = _parser().parse_args(argv)
-    if a.threads:
-        torch.set_num_threads(a.threads)
-    data = gds.load(a.data)
-    val = gds.load(a.val) if a.val else None
-    cfg = TrainConfig(out=a.out, epochs=a.epochs, batch_size=a.batch_size, lr=a.lr, ema=a.ema, seed=a.seed,
+    import sys
+
+    ap = _parser()
+    ap.error = lambda message: ap.exit(2, f"{ap.prog}: error: {message} (see --help)\n")  # one line
+    a = ap.parse_args(argv)
+    if not 0.0 <= a.ema < 1.0:
+        ap.error(f"--ema {a.ema}: the EMA decay must be in [0, 1)")
+    if a.batch_size < 1:
+        ap.error(f"--batch-size {a.batch_size}: must be >= 1")
+    if a.lr is not None and not (math.isfinite(a.lr) and a.lr > 0):
+        ap.error(f"--lr {a.lr}: must be a positive number")
+    for name, low in (("epochs", 1), ("max_steps", 1), ("checkpoint_every", 0), ("val_every", 1), ("threads", 0)):
+        v = getattr(a, name)
+        if v is not None and v < low:
+            ap.error(f"--{name.replace('_', '-')} {v}: must be >= {low}")
+    if a.max_minutes is not None and not (math.isfinite(a.max_minutes) and a.max_minutes > 0):
+        ap.error(f"--max-minutes {a.max_minutes}: must be a positive number")
+    try:
+        lr = a.lr if a.lr is not None else 2e-4
+        ckpt_path = a.out / CHECKPOINT_NAME
+        if not a.no_resume and ckpt_path.exists():
+            # The optimiser state restores the checkpoint's learning rate: another --lr would be
+            # silently ignored, so it is refused; without --lr the checkpoint's is used.
+            old = read_checkpoint(ckpt_path).get("train_config", {}).get("lr")
+            if old is not None:
+                if a.lr is not None and not math.isclose(float(old), a.lr, rel_tol=1e-9):
+                    ap.error(f"--lr {a.lr}: {ckpt_path} was trained with lr {float(old):g}; resuming keeps it "
+                             "(omit --lr), or start afresh with --no-resume or another --out")
+                lr = float(old)
+                print(f"resuming {ckpt_path} with its lr {lr:g}", file=sys.stderr)
+        if a.threads:
+            torch.set_num_threads(a.threads)
+        data = gds.load(a.data)
+        val = gds.load(a.val) if a.val else None
+    except (ValueError, OSError) as e:
+        if a.debug:
+            raise
+        print(f"{ap.prog}: error: {e}", file=sys.stderr)
+        raise SystemExit(1) from None
+    cfg = TrainConfig(out=a.out, epochs=a.epochs, batch_size=a.batch_size, lr=lr, ema=a.ema, seed=a.seed,
                       device=a.device, max_minutes=a.max_minutes, max_steps=a.max_steps,
                       checkpoint_every=a.checkpoint_every, val_every=a.val_every, resume=not a.no_resume,
                       model=ScoreNetConfig(joint_encoding=a.joint_encoding))

@@ -119,13 +119,31 @@ def main(argv=None) -> None:
                     help="hand-object collision off until the lift test (upper reference)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
     ap.add_argument("--json", type=Path, default=None, help="write per-episode rows and the summary here")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    prog = ap.prog
+    ap.error = lambda message: ap.exit(2, f"{prog}: error: {message} (see --help)\n")  # one line
     args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error(f"--episodes {args.episodes}: must be >= 1")
+    if args.close_steps < 0:
+        ap.error(f"--close-steps {args.close_steps}: must be >= 0")
     from graspgf_drake.objects import ObjectLibrary
 
-    ds = dsio.load(args.grasps)
-    lib = ObjectLibrary(cache_dir=args.cache_dir)
-    objects = {str(n): lib.get(str(n)) for n in ds.object_names}
-    policy = make_policy(args.policy, args.checkpoint, args.close_steps)
+    try:
+        ds = dsio.load(args.grasps)
+        lib = ObjectLibrary(cache_dir=args.cache_dir)
+        known = set(lib.all_names())
+        unknown = sorted({str(n) for n in ds.object_names} - known)
+        if unknown:
+            raise ValueError(f"{args.grasps}: names objects the library in {args.cache_dir} does not have: "
+                             f"{', '.join(unknown[:5])}{' ...' if len(unknown) > 5 else ''}")
+        objects = {str(n): lib.get(str(n)) for n in ds.object_names}
+        policy = make_policy(args.policy, args.checkpoint, args.close_steps)
+    except (ValueError, OSError) as e:
+        if args.debug:
+            raise
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        raise SystemExit(1) from None
     summary, rows = evaluate(ds, objects, policy, args.episodes, args.seed, args.patterns,
                              collision_during_approach=not args.no_collision_approach)
     print(f"{args.grasps.name} [{args.policy}{', no collision' if args.no_collision_approach else ''}, "
