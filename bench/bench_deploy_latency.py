@@ -34,7 +34,8 @@ from graspgf_drake.arm.kinematics import arm_kinematics  # noqa: E402
 from graspgf_drake.poses import pose_from_rigid_transform  # noqa: E402
 from graspgf_drake.scenario import load_scenario  # noqa: E402
 from systems import lcm_messages as lm  # noqa: E402
-from systems.deploy import CONTROL_PERIOD, build_deploy, default_policy  # noqa: E402
+from systems.deploy_diagram import CONTROL_PERIOD, build_deploy  # noqa: E402
+from systems.deploy_policy import default_policy  # noqa: E402
 from systems.deploy_supervisor import LifecycleConfig  # noqa: E402
 
 
