@@ -278,3 +278,36 @@ def test_traffic_is_logged_and_replayed(setup, tmp_path):
     target.HandleSubscriptions(0)
     sent = [d for _, c, d in events if c == lm.UR10E_COMMAND]
     assert got == sent
+
+
+def test_deployment_modules_import_one_way():
+    """No import circle among systems/ modules (issue 10: deploy <-> loopback was one), and no module
+    imports a CLI (systems.deploy, systems.hardware_sim), at module level or inside a function."""
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "systems"
+    graph = {}
+    for f in root.glob("*.py"):
+        deps = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("systems"):
+                mods = [node.module] if node.module != "systems" else [f"systems.{a.name}" for a in node.names]
+                deps.update(m for m in mods if (root / f"{m.split('.')[1]}.py").exists())
+            elif isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names if a.name.startswith("systems."))
+        graph[f"systems.{f.stem}"] = deps - {f"systems.{f.stem}"}
+    for cli in ("systems.deploy", "systems.hardware_sim"):
+        assert not [m for m, d in graph.items() if cli in d], f"{cli} is a CLI; nothing may import it"
+    state = {}
+
+    def visit(m, path):
+        if state.get(m) == "done":
+            return
+        assert state.get(m) != "open", "import circle: " + " -> ".join(path + [m])
+        state[m] = "open"
+        for d in graph.get(m, ()):
+            visit(d, path + [m])
+        state[m] = "done"
+
+    for m in graph:
+        visit(m, [])
