@@ -42,5 +42,7 @@ def load_grasp_file(path) -> dict:
                 raise ValueError(f"{path}: '{k}' must be {n} numbers") from None
             if v.shape != (n,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"{path}: '{k}' must have {n} finite values, got shape {v.shape}")
+            if k == "wrist_quat" and abs(np.linalg.norm(v) - 1.0) > 1e-3:
+                raise ValueError(f"{path}: 'wrist_quat' must be a unit quaternion (wxyz), norm {np.linalg.norm(v):.4f}")
             out[k] = v
     return out

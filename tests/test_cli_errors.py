@@ -185,3 +185,15 @@ def test_debug_shows_the_traceback(capsys):
     from systems.deploy import main
     with pytest.raises(Exception):
         main(["--grasp", "/no/such/grasp.npz", "--debug"])
+
+
+@pytest.mark.parametrize("content", ['{"joints": [0, 1]}', '[1, 2]', '{"joints": %s, "wrist_quat": [0, 0, 0, 0]}' % ([0.1] * 18),
+                                     "not json"])
+def test_deploy_bad_grasp_file_is_one_line_exit_1(tmp_path, capsys, content):
+    from systems.deploy import main
+    path = tmp_path / "g.json"
+    path.write_text(content)
+    code, lines = _run(main, ["--grasp", str(path), "--log", str(tmp_path / "run.lcmlog")], capsys)
+    assert code == 1
+    _one_line(lines, "g.json")
+    assert _files(tmp_path) == ["g.json"]
