@@ -120,7 +120,7 @@ def setup():
     from systems.hardware_sim import sample_human_task
     obj = ObjectLibrary(cache_dir=".cache/objects").get("cylinder_000")
     scenario = load_scenario("ur10e.yaml")
-    # Deployment applies actions to the previous targets (systems.deploy.DEPLOY_ACTION_BASE): the
+    # Deployment applies actions to the previous targets (systems.deploy_diagram.DEPLOY_ACTION_BASE): the
     # pure simulation it is compared with uses the same rule.
     scenario = dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, action_base="target"))
     task = sample_human_task(obj, np.random.default_rng(0))
@@ -205,7 +205,7 @@ def test_stale_tracker_holds_then_resumes(setup):
 
 @pytest.mark.parametrize("channel, kind, reason", [
     (lm.TRACKER_WRIST_POSE, "nan", "NaN"),
-    (lm.TRACKER_WRIST_POSE, "old_utime", "out of order"),
+    (lm.TRACKER_WRIST_POSE, "old_utime", ("out of order", "ahead of the channel's clock")),  # then re-synced
     (lm.UR10E_STATUS, "wrong_length", "expected 6 entries"),
     (lm.SHADOW_HAND_STATUS, "nan", "NaN"),
 ])
@@ -215,9 +215,9 @@ def test_bad_messages_are_rejected_and_never_reach_a_command(setup, channel, kin
     seen = []
     lb.run_until(0.9, lambda l: seen.append(l.runtime().mode))
     rej = lb.runtime().monitor.rejections
-    assert rej and all(r.channel == channel and reason in r.reason for r in rej), rej
-    if channel != lm.TRACKER_WRIST_POSE or kind == "nan":  # 0.2 s of bad input: the watchdog holds
-        assert Mode.HOLD in seen
+    reasons = reason if isinstance(reason, tuple) else (reason,)
+    assert rej and all(r.channel == channel and any(x in r.reason for x in reasons) for r in rej), rej
+    assert Mode.HOLD in seen  # 0.2 s of bad input: the watchdog holds
     assert lb.runtime().mode is Mode.ACTIVE  # resumed on fresh input
     _check_commands_within_limits(lb)
 
@@ -283,3 +283,36 @@ def test_traffic_is_logged_and_replayed(setup, tmp_path):
     target.HandleSubscriptions(0)
     sent = [d for _, c, d in events if c == lm.UR10E_COMMAND]
     assert got == sent
+
+
+def test_deployment_modules_import_one_way():
+    """No import circle among systems/ modules (issue 10: deploy <-> loopback was one), and no module
+    imports a CLI (systems.deploy, systems.hardware_sim), at module level or inside a function."""
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "systems"
+    graph = {}
+    for f in root.glob("*.py"):
+        deps = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("systems"):
+                mods = [node.module] if node.module != "systems" else [f"systems.{a.name}" for a in node.names]
+                deps.update(m for m in mods if (root / f"{m.split('.')[1]}.py").exists())
+            elif isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names if a.name.startswith("systems."))
+        graph[f"systems.{f.stem}"] = deps - {f"systems.{f.stem}"}
+    for cli in ("systems.deploy", "systems.hardware_sim"):
+        assert not [m for m, d in graph.items() if cli in d], f"{cli} is a CLI; nothing may import it"
+    state = {}
+
+    def visit(m, path):
+        if state.get(m) == "done":
+            return
+        assert state.get(m) != "open", "import circle: " + " -> ".join(path + [m])
+        state[m] = "open"
+        for d in graph.get(m, ()):
+            visit(d, path + [m])
+        state[m] = "done"
+
+    for m in graph:
+        visit(m, [])
