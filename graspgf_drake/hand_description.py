@@ -177,7 +177,26 @@ def _build() -> tuple[tuple[Link, ...], tuple[Joint, ...]]:
     return tuple(links), tuple(joints)
 
 
+# Actuator torque limits (N m): the ``forcerange`` of the ShadowHand MJCF the paper's released code
+# loads (open_ai_assets/hand/shared_simple_with_base.xml), in this project's joint names (their
+# J3/J2/J1/J0 are our J4/J3/J2/J1, their THJ4..THJ0 our THJ5..THJ1). Abduction and MCP flexion 0.9,
+# PIP 0.7245 (their distal 0.7245 acts here through the J1 = J2 coupler).
+EFFORT_LIMITS = {
+    **{PREFIX + f + j: 0.9 for f in FINGERS for j in ("J4", "J3")},
+    **{PREFIX + f + "J2": 0.7245 for f in FINGERS},
+    PREFIX + "LFJ5": 0.9, PREFIX + "THJ5": 2.3722, PREFIX + "THJ4": 1.45, PREFIX + "THJ3": 0.99,
+    PREFIX + "THJ2": 0.99, PREFIX + "THJ1": 0.81,
+}
+
+
+def _with_effort_limits(joints):
+    from dataclasses import replace
+    return tuple(replace(j, effort=EFFORT_LIMITS[j.name]) if j.actuated and j.name in EFFORT_LIMITS else j
+                 for j in joints)
+
+
 LINKS, JOINTS = _build()
+JOINTS = _with_effort_limits(JOINTS)
 LINK_BY_NAME = {link.name: link for link in LINKS}
 JOINT_BY_NAME = {j.name: j for j in JOINTS}
 

@@ -31,27 +31,31 @@ class Scenario:
     # joints. "ur10e": the hand on a UR10e whose joints follow the wrist through differential IK
     # (or follow joint commands, see ``arm_command``).
     variant: str = "floating_wrist"
-    time_step: float = 1e-3
+    # Plant step: 32 per policy tick (the released code steps 1/120 s, 4 per action).
+    time_step: float = 1.0 / 960.0
     contact_model: str = "point"
     discrete_contact_approximation: str = "sap"
-    # The policy (and the wrist trajectory's ticks) run at this period.
-    policy_dt: float = 0.025
-    # Finger PD gains (all 18 actuated joints) and actuator torque limits (N m; 0 = the SDF's).
-    finger_kp: float = 4.0
-    finger_kd: float = 0.08
-    finger_effort_limit: float = 0.0
-    thumb_effort_limit: float = 0.0
+    # The policy (and the wrist trajectory's ticks) run at this period: the released code takes
+    # 3 physics steps of 1/120 s per action plus one when it refreshes the observation.
+    policy_dt: float = 1.0 / 30.0
+    # Finger PD gains (all 18 actuated joints); torque limits are the SDF's (the released MJCF's
+    # forcerange, hand_description.EFFORT_LIMITS) times finger_effort_scale. kp 20 is the softest
+    # gain at which one full action (0.05 rad) saturates the 0.9 N m limit, as the released code's
+    # stiff servos (kp 1e4) do; it knocks objects less on the approach (docs/paper_fidelity.md).
+    finger_kp: float = 20.0
+    finger_kd: float = 0.1
+    finger_effort_scale: float = 1.0
     # Coulomb friction of the hand's and the object's geometry (0 = the SDFs'), and the object's
-    # mass in kg (0 = from its volume and the library's density).
-    friction: float = 0.0
-    object_mass: float = 0.0
+    # mass in kg (0 = from its volume and the library's density). The released code: 3.0, 0.1 kg.
+    friction: float = 3.0
+    object_mass: float = 0.1
     # Floating-wrist PD gains: translation (N/m, N s/m) and rotation (N m/rad, N m s/rad).
     wrist_kp_translation: float = 2.0e4
     wrist_kd_translation: float = 4.0e2
     wrist_kp_rotation: float = 3.0e2
     wrist_kd_rotation: float = 8.0
     # Period of the floating-wrist command (pose -> joint targets); a multiple of time_step.
-    wrist_command_period: float = 0.005
+    wrist_command_period: float = 1.0 / 240.0
     # UR10e base pose in the world [x, y, z, roll, pitch, yaw] and differential-IK period. The
     # default (0.75 m behind the table centre, yawed 90 deg) keeps table-top wrist poses far from
     # the shoulder and elbow singularities (graspgf_drake/arm/ur10e_description.DEFAULT_BASE_POSE).
@@ -94,6 +98,11 @@ class Scenario:
                                     f"positive multiple of time_step ({self.time_step})")
         if len(self.arm_base_pose) != 6:
             raise ScenarioError("scenario field 'arm_base_pose' must have 6 numbers [x, y, z, roll, pitch, yaw]")
+        for name in ("friction", "object_mass"):
+            if not getattr(self, name) >= 0:
+                raise ScenarioError(f"scenario field '{name}' is {getattr(self, name)}; expected >= 0 (0 = the model's)")
+        if not self.finger_effort_scale > 0:
+            raise ScenarioError(f"scenario field 'finger_effort_scale' is {self.finger_effort_scale}; expected > 0")
         self.task.validate()
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)

@@ -1,6 +1,9 @@
-# The paper's training set-up: the wrist pose is driven along the trajectory by 6 PD base joints.
+# The paper's task as its released code runs it (docs/paper_fidelity.md): the wrist driven along the
+# human-like trajectory by 6 PD base joints; every task setting at its default (Scenario.task).
 variant: floating_wrist
-time_step: 0.001
+time_step: 0.0010416666666666667   # 1/960 s: 32 plant steps per policy tick
+policy_dt: 0.03333333333333333     # 1/30 s: the released code's 4 x 1/120 s per action
 contact_model: point
 discrete_contact_approximation: sap
-policy_dt: 0.025
+friction: 3.0
+object_mass: 0.1

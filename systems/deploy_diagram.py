@@ -37,9 +37,6 @@ from systems.wrist_tracking import WristDifferentialIK
 log = logging.getLogger("graspgf.deploy")
 
 CONTROL_PERIOD = 0.005
-# The supervisor expresses the lift squeeze as actions on the previous targets, so deployment keeps
-# the "target" action base whatever the scenario's task says (the task Diagram adds actions to the
-# measured joints, as the paper's released code does; docs/paper_fidelity.md).
 DEPLOY_ACTION_BASE = "target"
 
 
@@ -86,6 +83,10 @@ def build_deploy(scenario: Scenario, lcm, policy: FingerPolicy, safety: SafetyCo
         EpisodePolicy(policy), LcmInbox(lcm, SUBSCRIBED), scenario.policy_dt, CONTROL_PERIOD,
         safety or SafetyConfig(command_period=CONTROL_PERIOD), lifecycle, X_WB, policy_info))
     ik = b.AddNamedSystem("wrist_differential_ik", WristDifferentialIK(X_WB, period=scenario.diff_ik_period))
+    # On the robot a zero action must hold the fingers where they are commanded (a fault, an e-stop
+    # or a bad policy output freezes the targets), and the supervisor's squeeze is expressed as
+    # actions on the previous targets: the deployment adds actions to the previous targets
+    # (DEPLOY_ACTION_BASE), not to the measured joints as the paper's task does.
     integ = b.AddNamedSystem("finger_target_integrator", FingerTargetIntegrator(
         scenario.policy_dt, scenario.task.action_scale, base=DEPLOY_ACTION_BASE))
     # The same policy wiring as the task Diagram (systems.policy_system.add_policy).

@@ -20,7 +20,8 @@ def check_goal_joints(goal, what: str = "goal joints") -> np.ndarray:
 
 def default_policy(goal_joints=None, close_steps: int = 10, task=None):
     """CloseToJoints toward ``goal_joints`` (default: the generic power grasp posture) for ``task``
-    (default: the paper's), acting on the previous targets as the deploy Diagram's integrator does."""
+    (default: the paper's horizon and action scale), acting on the previous targets as the deploy
+    Diagram's integrator does (systems.deploy_diagram.DEPLOY_ACTION_BASE)."""
     from graspgf_drake.task.config import TaskConfig
     from graspgf_drake.task.scripted import CloseToJoints, power_grasp_posture
     from systems.deploy_diagram import DEPLOY_ACTION_BASE

@@ -24,13 +24,21 @@ from graspgf_drake.trajectories.sampling import lift_trajectory
 from systems.grasp_diagram import build_grasp_diagram
 
 
+def lift_ticks(dt: float, lift: LiftTest) -> tuple[int, int, int, int]:
+    """Ticks of the lift test's phases (close ramp, settle, rise, hold) at policy period ``dt``."""
+    n = [int(round(x / dt)) for x in (lift.close_time, lift.settle_time, lift.rise_time, lift.hold_time)]
+    n[0] = max(n[0], 1)
+    n[2] = max(n[2], 1)
+    return tuple(n)
+
+
 def lift_poses(final_pose: np.ndarray, dt: float, lift: LiftTest | None = None) -> np.ndarray:
-    """Wrist poses at ticks for the lift: hold while the fingers close, rise (min-jerk), hold."""
+    """Wrist poses at ticks for the lift: hold while the fingers close and settle, rise, hold."""
     lift = lift or LiftTest()
-    n_close, n_hold = (int(round(x / dt)) for x in (lift.close_time, lift.hold_time))
+    n_close, n_settle, n_rise, n_hold = lift_ticks(dt, lift)
     final_pose = np.asarray(final_pose, dtype=float)
-    rise = lift_trajectory(final_pose, lift_height=lift.height, duration=lift.rise_time, dt=dt)
-    return np.vstack([np.repeat(final_pose[None], 1 + n_close, axis=0), rise[1:],
+    rise = lift_trajectory(final_pose, lift_height=lift.height, duration=n_rise * dt, dt=dt, profile=lift.rise_profile)
+    return np.vstack([np.repeat(final_pose[None], 1 + n_close + n_settle, axis=0), rise[1:],
                       np.repeat(rise[-1:], n_hold, axis=0)])
 
 
@@ -141,26 +149,26 @@ class GraspEpisode:
         return self.lift_test()
 
     def lift_test(self) -> EpisodeResult:
+        """The paper's lift test from the current state (see :class:`graspgf_drake.task.config.LiftTest`)."""
         st = self.gd.station
         dt = self.scenario.policy_dt
         lift = self.task.lift
         obj_grasp_end = self._object_pose()
         final_joints = self.observation().joints
         wrist_now = self.diagram.GetOutputPort("wrist_pose").Eval(self.context).copy()
-        self.gd.integrator.begin_lift(self._ctx(self.gd.integrator), lift.close_delta)
+        n_close, n_settle, _, _ = lift_ticks(dt, lift)
+        self.gd.integrator.begin_lift(self._ctx(self.gd.integrator), lift.close_delta, ramp_ticks=n_close)
         poses = lift_poses(wrist_now, dt, lift)
-        self.gd.wrist_source.set_trajectory(self._ctx(self.gd.wrist_source), poses, self.context.get_time())
-        wrist_before = st.wrist_pose(self.context)
-        obj_before = self._object_pose()
-        d_before = np.linalg.norm(obj_before[:3] - wrist_before[:3])
-        self.simulator.AdvanceTo(self.context.get_time() + (len(poses) - 1) * dt)
-        wrist_after = st.wrist_pose(self.context)
-        obj_after = self._object_pose()
-        d_after = np.linalg.norm(obj_after[:3] - wrist_after[:3])
-        rise = float(obj_after[2] - obj_before[2])
-        dchange = float(abs(d_after - d_before))
+        t0 = self.context.get_time()
+        self.gd.wrist_source.set_trajectory(self._ctx(self.gd.wrist_source), poses, t0)
+        self.simulator.AdvanceTo(t0 + (n_close + n_settle) * dt)  # closed and settled
+        wrist_before, obj_before = st.wrist_pose(self.context), self._object_pose()
+        self.simulator.AdvanceTo(t0 + (len(poses) - 1) * dt)
+        wrist_after, obj_after = st.wrist_pose(self.context), self._object_pose()
+        rise = float(np.clip(obj_after[2] - obj_before[2], 0.0, max(lift.height, 0.0)))
+        change = float(np.linalg.norm(obj_after[:3] - wrist_after[:3]) - np.linalg.norm(obj_before[:3] - wrist_before[:3]))
         return EpisodeResult(
-            success=metrics.lift_success(rise, dchange, lift), lift_height=rise, distance_change=dchange,
+            success=metrics.lift_success(rise, change, lift), lift_height=rise, distance_change=change,
             translation_cm=metrics.object_translation_cm(self._object_start, obj_grasp_end),
             rotation=metrics.object_rotation(self._object_start, obj_grasp_end),
             posture=metrics.posture_distance(final_joints, self.spec.goal_joints), final_joints=final_joints)

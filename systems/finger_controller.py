@@ -20,9 +20,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.task.action import ACTION_SCALE, N_ACT, apply_action, check_action
+from graspgf_drake.task.config import ACTION_BASES
 from graspgf_drake.task.observation import split_finger_state
 
-ACTION_BASES = ("measured", "target")
 # Discrete state layout: targets (18) | lift start targets (18) | lift tick counter (-1 = not lifting)
 # | lift delta | lift ramp ticks.
 _T, _L0, _K, _D, _R = slice(0, N_ACT), slice(N_ACT, 2 * N_ACT), 2 * N_ACT, 2 * N_ACT + 1, 2 * N_ACT + 2

@@ -25,6 +25,7 @@ from graspgf_drake import hand_description as hd
 from graspgf_drake.grasps.dataset import GraspDataset
 from graspgf_drake.scenario import Scenario
 from graspgf_drake.task.action import ActionError
+from graspgf_drake.task.metrics import task_reward
 from graspgf_drake.task.observation import Observation, observation_space, to_gym_observation
 from graspgf_drake.task.sampler import EpisodeSampler
 from systems.episode import GraspEpisode
@@ -83,8 +84,7 @@ class GraspEnv(gym.Env):
         info = dict(self.info)
         if terminated:
             result = self.episode.lift_test()
-            reward = (self.task.reward_success * float(result.success)
-                      + self.task.reward_height * max(result.lift_height, 0.0))
+            reward = task_reward(result.success, result.lift_height, self.task)
             info.update(result.summary())
             info["is_success"] = result.success
         return to_gym_observation(self.last_obs, self.task.horizon), reward, terminated, False, info

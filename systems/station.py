@@ -76,9 +76,8 @@ def add_shadow_hand(plant: MultibodyPlant, scenario: Scenario, visual_meshes: bo
             raise RuntimeError(f"joint {name} has no actuator in {SHADOW_HAND_SDF}")
         actuator = plant.GetJointActuatorByName(name, hand)
         actuator.set_controller_gains(PdControllerGains(p=scenario.finger_kp, d=scenario.finger_kd))
-        if scenario.finger_effort_limit > 0:
-            thumb = name.startswith(hd.PREFIX + "TH")
-            actuator.set_effort_limit(scenario.thumb_effort_limit if thumb else scenario.finger_effort_limit)
+        if scenario.finger_effort_scale != 1.0:
+            actuator.set_effort_limit(actuator.effort_limit() * scenario.finger_effort_scale)
     return hand
 
 

@@ -119,9 +119,9 @@ def setup():
     from graspgf_drake.objects import ObjectLibrary
     from systems.hardware_sim import sample_human_task
     obj = ObjectLibrary(cache_dir=".cache/objects").get("cylinder_000")
+    # Deployment adds actions to the previous targets (systems.deploy_diagram.DEPLOY_ACTION_BASE):
+    # the pure simulation it is compared with uses the same rule.
     scenario = load_scenario("ur10e.yaml")
-    # Deployment applies actions to the previous targets (systems.deploy_diagram.DEPLOY_ACTION_BASE): the
-    # pure simulation it is compared with uses the same rule.
     scenario = dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, action_base="target"))
     task = sample_human_task(obj, np.random.default_rng(0))
     return scenario, obj, task

@@ -118,8 +118,13 @@ def test_floating_joints_unwrap_and_roundtrip():
 
 def test_scenario_yaml_and_errors(tmp_path):
     s = load_scenario("floating_wrist.yaml")
-    assert s.variant == "floating_wrist" and s.time_step == 0.001
-    assert load_scenario("ur10e.yaml").variant == "ur10e"
+    assert s.variant == "floating_wrist" and s.time_step == pytest.approx(1 / 960) and s == load_scenario(None)
+    arm = load_scenario("ur10e.yaml")
+    assert arm.variant == "ur10e" and arm.task.xy_range == 0.15 and arm.task.lift.height == 0.2
+    bad_task = tmp_path / "bad_task.yaml"
+    bad_task.write_text("task:\n  lift:\n    rise_profile: teleport\n")
+    with pytest.raises(ValueError, match="lift.rise_profile"):
+        load_scenario(bad_task)
     bad = tmp_path / "bad.yaml"
     bad.write_text("variant: hovercraft\n")
     with pytest.raises(ScenarioError, match="variant"):
@@ -163,7 +168,7 @@ def test_ur10e_joint_command_station_tracks_commanded_joints():
 
 def test_joint_position_arm_command_needs_ur10e(tmp_path):
     f = tmp_path / "joints.yaml"
-    f.write_text("variant: ur10e\narm_command: joint_position\n")
+    f.write_text("variant: ur10e\ntime_step: 0.001\npolicy_dt: 0.025\narm_command: joint_position\n")
     assert load_scenario(f).arm_command == "joint_position"
     f.write_text("variant: floating_wrist\narm_command: joint_position\n")
     with pytest.raises(ScenarioError, match="arm_command"):

@@ -21,7 +21,9 @@ def first_grasp(quick_grasps, object_cache):
 
 def test_verifier_accepts_a_verified_grasp(first_grasp):
     obj, ds, i = first_grasp
-    ok, results = GraspVerifier(obj).verify(ds.joints[i], ds.wrist_pos[i], ds.wrist_quat[i])
+    # the exact grasp (synthesis also passed it once displaced by a random 3 mm / 0.03 rad; another
+    # random displacement may land just outside the success rule)
+    ok, results = GraspVerifier(obj).verify(ds.joints[i], ds.wrist_pos[i], ds.wrist_quat[i], trials=1)
     assert ok, [r.summary() for r in results]
     assert results[0].lift_height > 0.1
 

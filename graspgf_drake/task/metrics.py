@@ -7,13 +7,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspgf_drake.poses import vector_to_pose
-from graspgf_drake.task.config import LiftTest
+from graspgf_drake.task.config import LiftTest, TaskConfig
 
 
 def lift_success(rise: float, distance_change: float, lift: LiftTest) -> bool:
-    """The object rose more than ``success_height`` and its distance to the wrist changed less than
-    ``max_distance_change``."""
-    return bool(rise > lift.success_height and distance_change < lift.max_distance_change)
+    """The object rose more than ``success_height`` and its distance to the wrist (after minus
+    before the rise) grew by less than ``max_distance_change`` (``distance_rule: abs``: changed by
+    less than that in either direction)."""
+    change = abs(distance_change) if lift.distance_rule == "abs" else distance_change
+    return bool(rise > lift.success_height and change < lift.max_distance_change)
+
+
+def task_reward(success: bool, rise: float, task: TaskConfig) -> float:
+    """The task's reward at the last tick: ``success_replaces`` (the released code): 1 on success,
+    else lambda_h * rise; ``sum``: lambda_s * success + lambda_h * rise (rise clamped at 0)."""
+    height = task.reward_height * max(float(rise), 0.0)
+    if task.reward_rule == "success_replaces":
+        return task.reward_success if success else height
+    return task.reward_success * float(success) + height
 
 
 def posture_distance(final_joints: np.ndarray, goal_joints: np.ndarray | None) -> float:

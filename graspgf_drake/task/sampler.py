@@ -1,14 +1,14 @@
-"""Samples episodes as in the paper's appendix: object, grasp, placement, human-like wrist path.
+"""Samples episodes as in the paper's appendix and its released code: object, grasp, placement, wrist path.
 
-Per episode: pick an object and one of its verified grasps (a different one from the last grasp
-used for that object; when all were used, the history is cleared), place the object at a random
-x/y offset on the table, take the grasp's wrist pose (moved with the object) as the final wrist
-pose, and let :func:`graspgf_drake.trajectories.sampling.sample_wrist_trajectory` build the approach
-from 0.15-0.2 m back along the fingertip-centre-to-wrist direction. The final pose is graspable by
-construction: it is a verified grasp.
-
-The paper offsets objects by up to +-0.5 m in Isaac Gym's open floor; our table and the UR10e's
-workspace are smaller, so the default offset range is +-0.15 m (``xy_range``).
+Per episode (settings in :class:`graspgf_drake.task.config.TaskConfig`): pick an object and one of
+its verified grasps (``grasp_choice: farthest``: the grasp farthest from the last one used for that
+object in the 25-D space [normalised joints, wrist position and quaternion (x, y, z, w) in the
+object frame], squared Euclidean; if that one was used already, a random one and the history is
+cleared; the first is random), place the object at an x/y offset U(-xy_range, xy_range) in its
+resting pose (no yaw by default), take the grasp's wrist pose (moved with the object) as the final
+wrist pose, and let :func:`graspgf_drake.trajectories.sampling.sample_wrist_trajectory` build the
+approach from 0.15-0.2 m back along the fingertip-centre-to-wrist direction. The final pose is
+graspable by construction: it is a verified grasp.
 """
 
 from __future__ import annotations
@@ -23,7 +23,16 @@ from graspgf_drake.poses import cloud_in_world, grasp_world_pose, object_rest_po
 from graspgf_drake.task.config import TaskConfig
 from graspgf_drake.task.spec import EpisodeSpec
 from graspgf_drake.trajectories.patterns import PatternSet, load_default_patterns
-from graspgf_drake.trajectories.sampling import sample_wrist_trajectory
+from graspgf_drake.trajectories.sampling import fit_rotation_gamma, sample_wrist_trajectory
+
+
+def grasp_features(dataset: GraspDataset, indices) -> np.ndarray:
+    """The released code's 25-D grasp vector: normalised joints (18), wrist position (3) and
+    quaternion in x, y, z, w order (4), both in the object frame."""
+    idx = np.asarray(indices, dtype=int)
+    q = dataset.wrist_quat[idx]
+    return np.concatenate([hd.normalise_joints(dataset.joints[idx]), dataset.wrist_pos[idx],
+                           q[:, [1, 2, 3, 0]]], axis=1)
 
 
 @dataclass
@@ -37,6 +46,8 @@ class EpisodeSampler:
 
     def __post_init__(self):
         self._fk = HandFK()
+        self._gamma = (fit_rotation_gamma(self.patterns.rotation_change)
+                       if self.task.rotation_offset == "gamma_euler" else None)
         self._history: dict[str, set] = {}
         self._last: dict[str, int] = {}
         self._names = [n for n in self.objects if len(self.dataset.grasps_of(n))]
@@ -52,16 +63,27 @@ class EpisodeSampler:
         self._last.clear()
 
     def pick_grasp(self, rng: np.random.Generator, name: str) -> int:
-        idx = self.dataset.grasps_of(name)
+        """The next grasp of ``name`` by the task's ``grasp_choice`` (see the module docstring)."""
+        idx = [int(i) for i in self.dataset.grasps_of(name)]
         used = self._history.setdefault(name, set())
-        free = [int(i) for i in idx if int(i) not in used]
-        if not free:
-            used.clear()
-            free = [int(i) for i in idx]
         last = self._last.get(name)
-        if last is not None and len(free) > 1 and last in free:
-            free.remove(last)
-        g = int(rng.choice(free))
+        if self.task.grasp_choice == "farthest":
+            if last is None:
+                g = int(rng.choice(idx))
+            else:
+                d = np.sum((grasp_features(self.dataset, idx) - grasp_features(self.dataset, [last])) ** 2, axis=1)
+                g = idx[int(np.argmax(d))]
+                if g in used:
+                    g = int(rng.choice(idx))
+                    used.clear()
+        else:
+            free = [i for i in idx if i not in used]
+            if not free:
+                used.clear()
+                free = list(idx)
+            if last is not None and len(free) > 1 and last in free:
+                free.remove(last)
+            g = int(rng.choice(free))
         used.add(g)
         self._last[name] = g
         return g
@@ -79,8 +101,10 @@ class EpisodeSampler:
         tips = self._fk.fingertips(final, ds.joints[g])
         patterns = self.patterns.split(self.pattern_split)
         traj = sample_wrist_trajectory(rng, final, tips.mean(axis=0), patterns, self.patterns.rotation_change,
-                                       mix=self.mix)
+                                       mix=self.mix, rotation_gamma=self._gamma)
+        initial = hd.open_hand() if self.task.initial_joints == "open_hand" else np.clip(
+            np.zeros(len(hd.ACTUATED_JOINTS)), hd.ACTUATED_LOWER, hd.ACTUATED_UPPER)
         spec = EpisodeSpec(object_pose=object_pose, trajectory=traj,
                            cloud=cloud_in_world(object_pose, obj.cloud.astype(float)),
-                           initial_joints=hd.open_hand(), goal_joints=ds.joints[g].copy())
+                           initial_joints=initial, goal_joints=ds.joints[g].copy())
         return name, g, spec

@@ -36,8 +36,8 @@ class EpisodeSpec:
 @dataclass
 class EpisodeResult:
     success: bool
-    lift_height: float           # object rise during the lift (m)
-    distance_change: float       # change of object-wrist distance during the lift (m)
+    lift_height: float           # object rise during the lift (m), clamped to [0, lift height]
+    distance_change: float       # object-wrist distance after minus before the rise (m)
     translation_cm: float        # object translation during the grasping phase
     rotation: float              # 1 - cos(angle between initial and final object x axis)
     posture: float               # ||J_final - J*|| (rad), NaN without a goal

@@ -15,7 +15,7 @@ from .patterns import (
     load_default_patterns,
     pattern_statistics,
 )
-from .sampling import lift_trajectory, sample_wrist_trajectory
+from .sampling import fit_rotation_gamma, lift_trajectory, sample_wrist_trajectory
 
 __all__ = [
     "DEFAULT_PATTERN_FILE",
@@ -27,5 +27,6 @@ __all__ = [
     "lift_trajectory",
     "load_default_patterns",
     "pattern_statistics",
+    "fit_rotation_gamma",
     "sample_wrist_trajectory",
 ]

@@ -115,17 +115,47 @@ def initial_orientation(final_quaternion, delta, rotation_fraction=None):
     return q0 / np.linalg.norm(q0)
 
 
+def fit_rotation_gamma(rotation_change) -> tuple[float, float, float]:
+    """(shape, loc, scale) of a gamma distribution fitted to the pooled |per-axis rotation change|,
+    as the paper's released code fits its human rotation changes (scipy.stats.gamma.fit)."""
+    from scipy.stats import gamma
+    data = np.abs(_check_rotation_change(rotation_change)).ravel()
+    return tuple(float(x) for x in gamma.fit(data))
+
+
+def gamma_euler_orientations(rng, final_quaternion, gamma_params, ticks: int) -> np.ndarray:
+    """Orientations (ticks, 4) of the released code's rotation: the final roll-pitch-yaw angles
+    taken in [0, 2 pi), the start angles ``A * (1 - delta / (2 pi))`` with ``delta`` ~ the fitted
+    gamma per axis, and the angles interpolated linearly in time (paper, appendix "Human Wrist
+    Trajectory Generation"; the last row is the final orientation itself)."""
+    from scipy.stats import gamma
+    q_f = np.asarray(final_quaternion, float)
+    q_f = q_f / np.linalg.norm(q_f)
+    target = np.mod(RollPitchYaw(Quaternion(q_f)).vector(), 2.0 * np.pi)
+    delta = gamma.rvs(*gamma_params, size=3, random_state=rng)
+    start = target * (1.0 - delta / (2.0 * np.pi))
+    s = np.linspace(0.0, 1.0, ticks)[:, None]
+    angles = start + s * (target - start)
+    out = np.array([RollPitchYaw(a).ToQuaternion().wxyz() for a in angles])
+    out[-1] = q_f
+    return out
+
+
 def sample_wrist_trajectory(rng: np.random.Generator, final_wrist_pose, fingertip_centre_W, patterns,
                             rotation_change, mix: bool = True, approach_distance=(0.15, 0.2),
                             max_deviation_deg: float = 20.0, min_height: float = 0.03,
-                            rotation_fraction: float | None = None) -> np.ndarray:
+                            rotation_fraction: float | None = None,
+                            rotation_gamma: tuple[float, float, float] | None = None) -> np.ndarray:
     """Wrist poses (ticks, 7) in W at the policy ticks, ending exactly at ``final_wrist_pose``.
 
     ``patterns`` (n, ticks, 3) are normalised per axis (0 = start, 1 = end); with ``mix`` the path
     uses ``c * p1 + (1 - c) * p2`` of two random patterns, ``c ~ U(0, 1)`` (training noise), without
-    it one random pattern (evaluation). The orientation is slerped from the initial to the final one
-    by the mixed pattern's mean progress over x, y, z, clipped to [0, 1]. Intermediate wrist heights
-    are kept >= min(min_height, start z, final z) so a z-overshoot cannot dive into the table.
+    it one random pattern (evaluation). Orientation: with ``rotation_gamma`` (from
+    :func:`fit_rotation_gamma`) the released code's gamma offsets on Euler angles, interpolated
+    linearly in time (:func:`gamma_euler_orientations`); without it a rotation change sampled from
+    ``rotation_change`` scaled by :func:`initial_orientation`, slerped by the mixed pattern's mean
+    progress over x, y, z. Intermediate wrist heights are kept >= min(min_height, start z, final z)
+    so a z-overshoot cannot dive into the table.
     """
     final = quat.check_pose("final_wrist_pose", final_wrist_pose)
     tips = _check_vector("fingertip_centre_W", fingertip_centre_W, 3)
@@ -141,8 +171,9 @@ def sample_wrist_trajectory(rng: np.random.Generator, final_wrist_pose, fingerti
     start_pos = sample_start_position(rng, final[:3], back / dist, approach_distance,
                                       max_deviation_deg, min_height)
 
-    delta = rotation_change[rng.integers(len(rotation_change))]
-    q0 = initial_orientation(final[3:], delta, rotation_fraction)
+    if rotation_gamma is None:
+        delta = rotation_change[rng.integers(len(rotation_change))]
+        q0 = initial_orientation(final[3:], delta, rotation_fraction)
 
     if mix:
         i, j = rng.integers(len(patterns), size=2)
@@ -155,21 +186,27 @@ def sample_wrist_trajectory(rng: np.random.Generator, final_wrist_pose, fingerti
     poses[:, :3] = start_pos + pattern * (final[:3] - start_pos)
     z_floor = min(min_height, start_pos[2], final[2])
     poses[:, 2] = np.maximum(poses[:, 2], z_floor)
-    progress = np.clip(pattern.mean(axis=1), 0.0, 1.0)
-    poses[:, 3:] = quat.slerp(q0, final[3:], progress)
+    if rotation_gamma is None:
+        progress = np.clip(pattern.mean(axis=1), 0.0, 1.0)
+        poses[:, 3:] = quat.slerp(q0, final[3:], progress)
+        poses[0, 3:] = q0
+    else:
+        poses[:, 3:] = gamma_euler_orientations(rng, final[3:], rotation_gamma, pattern.shape[0])
     poses[0, :3] = start_pos
-    poses[0, 3:] = q0
     poses[-1] = final
     return poses
 
 
 def lift_trajectory(final_pose, lift_height: float = 0.2, duration: float = 1.0,
-                    dt: float = POLICY_DT) -> np.ndarray:
+                    dt: float = POLICY_DT, profile: str = "min_jerk") -> np.ndarray:
     """Poses (N + 1, 7), N = round(duration / dt), lifting the wrist straight up by ``lift_height``.
 
-    Row 0 is ``final_pose``; the height follows a minimum-jerk profile (no jolt to a held object);
-    the orientation is held.
+    Row 0 is ``final_pose``; the height follows a minimum-jerk profile (``profile="min_jerk"``, no
+    jolt to a held object) or rises at constant speed (``"linear"``, the paper's released lift: the
+    wrist target climbs 1 m in 1/3 s); the orientation is held.
     """
+    if profile not in ("min_jerk", "linear"):
+        raise ValueError(f"profile must be 'min_jerk' or 'linear', got {profile!r}")
     pose = quat.check_pose("final_pose", final_pose)
     if not (np.isfinite(lift_height) and lift_height >= 0.0):
         raise ValueError(f"lift_height must be finite and >= 0, got {lift_height}")
@@ -178,5 +215,5 @@ def lift_trajectory(final_pose, lift_height: float = 0.2, duration: float = 1.0,
     n = max(1, int(round(duration / dt)))
     s = np.linspace(0.0, 1.0, n + 1)
     poses = np.tile(pose, (n + 1, 1))
-    poses[:, 2] += lift_height * s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+    poses[:, 2] += lift_height * (s if profile == "linear" else s**3 * (10.0 + s * (-15.0 + 6.0 * s)))
     return poses
