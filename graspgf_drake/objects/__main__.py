@@ -2,6 +2,9 @@
 
     python -m graspgf_drake.objects --list train
     python -m graspgf_drake.objects --build 20 --split train
+    python -m graspgf_drake.objects --folder my_meshes --units mm --no-procedural --no-ycb --build 100
+
+Each built line says the units a folder mesh was read as, its resting pose and its drop test.
 """
 from __future__ import annotations
 
@@ -11,6 +14,8 @@ import time
 from pathlib import Path
 
 from graspgf_drake.objects.asset import MeshError
+from graspgf_drake.objects.cli_options import (add_folder_arguments, build_line, check_folder_arguments,
+                                              library_kwargs)
 from graspgf_drake.objects.library import SPLITS, ObjectLibrary
 
 
@@ -20,11 +25,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"), help="where built objects live")
     parser.add_argument("--seed", type=int, default=0, help="procedural parameters and split seed")
     parser.add_argument("--instances", type=int, default=60, help="procedural instances per category")
-    parser.add_argument("--folder", type=Path, action="append", default=[], help="extra mesh folder (repeatable)")
+    add_folder_arguments(parser)
     parser.add_argument("--no-ycb", action="store_true", help="leave out the YCB meshes")
-    parser.add_argument("--list", metavar="SPLIT", choices=SPLITS + ("all",), help="print the names in SPLIT")
+    parser.add_argument("--no-procedural", action="store_true", help="leave out the procedural objects")
+    parser.add_argument("--list", metavar="SPLIT", help="print the names in SPLIT (a split, 'all' or --split-name)")
     parser.add_argument("--build", metavar="N", type=int, help="build and cache the first N objects of --split")
-    parser.add_argument("--split", choices=SPLITS + ("all",), default="all", help="split used by --build")
+    parser.add_argument("--split", default="all", help="split used by --build (a split, 'all' or --split-name)")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     parser.error = lambda message: parser.exit(2, f"{parser.prog}: error: {message} (see --help)\n")  # one line
     args = parser.parse_args(argv)
@@ -32,12 +38,18 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--build {args.build}: the number of objects must be >= 0")
     if args.instances < 0:
         parser.error(f"--instances {args.instances}: must be >= 0")
+    check_folder_arguments(parser, args)
+    known_splits = SPLITS + ("all",) + ((args.split_name,) if args.split_name else ())
+    for option, value in (("--list", args.list), ("--split", args.split)):
+        if value is not None and value not in known_splits:
+            parser.error(f"{option} {value!r}: expected one of {', '.join(known_splits)}")
     if args.list is None and args.build is None:
         parser.print_help()
         return 0
     try:
         lib = ObjectLibrary(args.cache_dir, seed=args.seed, instances_per_category=args.instances,
-                            include_ycb=not args.no_ycb, folders=args.folder)
+                            include_ycb=not args.no_ycb, include_procedural=not args.no_procedural,
+                            **library_kwargs(args))
     except (ValueError, OSError) as exc:
         if args.debug:
             raise
@@ -64,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             info = lib.build_info(name)
             tqdm.write(f"{name}: {time.perf_counter() - start:.2f} s (built in {info['build_seconds']:.2f} s, "
-                       f"{info['collision']} x{info['n_collision_pieces']}, mass {asset.mass:.3f} kg)")
+                       f"{info['collision']} x{info['n_collision_pieces']}, mass {asset.mass:.3f} kg, "
+                       f"{100 * max(asset.extents):.1f} cm; {build_line(info)})")
         return 1 if failed else 0
     return 0
 

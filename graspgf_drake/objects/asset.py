@@ -37,3 +37,6 @@ class ObjectAsset:
     cloud: np.ndarray  # (1024, 3) float32 farthest-point-sampled surface points in O
     rest_height: float  # z of O's origin when resting upright on the table (= -min z of the mesh)
     extents: np.ndarray  # (3,) bounding-box size
+    # (4, 4) file coordinates -> O: scale, centre at the COM, turn into the resting pose
+    # (builder.py; identity rotation part when the file orientation is kept)
+    file_transform: np.ndarray | None = None

@@ -16,7 +16,10 @@ from graspgf_drake.objects.asset import MeshError
 
 log = logging.getLogger(__name__)
 
-MM_THRESHOLD = 2.0  # a largest extent above this many "metres" means the file is in millimetres
+UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}  # metres per file unit
+UNIT_CHOICES = tuple(UNITS) + ("auto",)
+SIZE_RANGE = (0.01, 0.5)  # m: a graspable object's largest extent (after scaling) must lie in here
+TYPICAL_SIZE = 0.08  # m: when several units give a plausible size, the one nearest this (in log) wins
 DEGENERATE_RATIO = 1e-6  # smallest/largest principal spread below this: points on a line or plane
 
 
@@ -32,6 +35,53 @@ class ProcessedMesh:
     mass_from: str  # "mesh" | "convex_hull"
     scale: float  # factor applied to the file's coordinates
     notes: list[str] = field(default_factory=list)
+    units: str = "m"  # what the file's numbers were read as: "m" | "cm" | "mm" | "scale <factor>"
+    units_guessed: bool = False  # True when `units="auto"` had to guess a unit other than metres
+    shift: np.ndarray = field(default_factory=lambda: np.zeros(3))  # p_O = scale * p_file + shift
+
+
+def _cm(metres: float) -> str:
+    return f"{metres * 100:.3g} cm"
+
+
+def choose_scale(largest: float, path: Path | str, units: str = "m", scale: float | None = None
+                 ) -> tuple[float, str, str | None]:
+    """(metres per file unit, what the numbers were read as, warning or None) for a mesh whose
+    largest extent is `largest` file units; MeshError naming the file when the size is implausible.
+
+    `scale` (a factor) wins over `units`. `units="auto"`: metres when that gives a graspable size
+    (SIZE_RANGE), else the one of cm / mm that does (the one nearest TYPICAL_SIZE if both do), with
+    a warning naming the file; no unit giving a graspable size is a MeshError.
+    """
+    lo, hi = SIZE_RANGE
+    if scale is not None:
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"scale must be a finite number > 0, got {scale!r}")
+        factor, read_as = float(scale), f"scale {scale:g}"
+    elif units in UNITS:
+        factor, read_as = UNITS[units], units
+    elif units == "auto":
+        if lo <= largest <= hi:
+            factor, read_as = 1.0, "m"
+        else:
+            plausible = [u for u in ("cm", "mm") if lo <= largest * UNITS[u] <= hi]
+            if not plausible:
+                raise MeshError(path, f"implausible size: largest extent {largest:.4g} file units is "
+                                      f"{_cm(largest)} in m, {_cm(largest * 1e-2)} in cm, {_cm(largest * 1e-3)} in mm; "
+                                      f"none is a graspable size ({_cm(lo)} to {_cm(hi)}); pass --scale")
+            read_as = min(plausible, key=lambda u: abs(np.log(largest * UNITS[u] / TYPICAL_SIZE)))
+            factor = UNITS[read_as]
+            others = f" (also plausible: {', '.join(u for u in plausible if u != read_as)})" if len(plausible) > 1 else ""
+            warning = (f"units guessed: largest extent {largest:.4g} file units is {_cm(largest)} as metres; "
+                       f"read as {read_as} -> {_cm(largest * factor)}{others}; pass --units or --scale to say")
+            return factor, read_as, warning
+    else:
+        raise ValueError(f"units must be one of {UNIT_CHOICES}, got {units!r}")
+    size = largest * factor
+    if not lo <= size <= hi:
+        raise MeshError(path, f"implausible size: largest extent {_cm(size)} with the file read as {read_as} "
+                              f"(graspable objects are {_cm(lo)} to {_cm(hi)}); pass --units or --scale")
+    return factor, read_as, None
 
 
 def load_mesh_file(path: Path | str) -> trimesh.Trimesh:
@@ -102,8 +152,13 @@ def process_mesh(
     path: Path | str,
     density: float = 400.0,
     mass_range: tuple[float, float] = (0.03, 0.5),
+    units: str = "m",
+    scale: float | None = None,
 ) -> ProcessedMesh:
     """Repair, scale to metres, recentre at the COM and compute mass/inertia from a density.
+
+    `units` / `scale` say what the file's numbers are (see `choose_scale`); a guessed unit is
+    logged as a warning naming the file and kept in `notes`; an implausible size is a MeshError.
 
     The orientation is kept as given (meshes are expected upright, z up). If the mesh is not
     watertight after repair its volume is meaningless, so the convex hull gives the mass properties.
@@ -112,11 +167,12 @@ def process_mesh(
     notes: list[str] = []
     mesh = repair(mesh)
     check_mesh(mesh, path)
-    scale = 1.0
-    if float(np.max(mesh.extents)) > MM_THRESHOLD:
-        scale = 1e-3
+    scale, read_as, warning = choose_scale(float(np.max(mesh.extents)), path, units, scale)
+    if warning:
+        notes.append(warning)
+        log.warning("%s: %s", path, warning)
+    if scale != 1.0:
         mesh.apply_scale(scale)
-        notes.append(f"largest extent > {MM_THRESHOLD}: assumed millimetres, scaled by 1e-3")
     watertight = bool(mesh.is_watertight and mesh.volume > 0)
     if watertight:
         solid, mass_from = mesh, "mesh"
@@ -144,4 +200,5 @@ def process_mesh(
     inertia = 0.5 * (inertia + inertia.T)
     if not np.all(np.linalg.eigvalsh(inertia) > 0):
         raise MeshError(path, "zero volume/degenerate: inertia not positive definite")
-    return ProcessedMesh(mesh, mass, inertia, used_density, watertight, mass_from, scale, notes)
+    return ProcessedMesh(mesh, mass, inertia, used_density, watertight, mass_from, scale, notes,
+                         units=read_as, units_guessed=warning is not None, shift=-com)
