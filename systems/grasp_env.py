@@ -90,13 +90,17 @@ class GraspEnv(gym.Env):
         return to_gym_observation(self.last_obs, self.task.horizon), reward, terminated, False, info
 
 
-def make_env_fn(dataset_path: str, object_names: list[str], cache_dir: str, seed: int, **kwargs):
-    """A picklable factory for vectorised envs: each worker loads data and builds its own Diagrams."""
+def make_env_fn(dataset_path: str, object_names: list[str], cache_dir: str, seed: int,
+                library: dict | None = None, **kwargs):
+    """A picklable factory for vectorised envs: each worker loads data and builds its own Diagrams.
+
+    ``library``: ObjectLibrary arguments (e.g. ``ObjectLibrary(..., folders=[DIR]).config()``, or
+    ``{"folders": [DIR], "units": "mm"}``) for objects of your own meshes; ``cache_dir`` wins."""
 
     def _make():
         from graspgf_drake.grasps.dataset import load
         from graspgf_drake.objects import ObjectLibrary
-        lib = ObjectLibrary(cache_dir=cache_dir)
+        lib = ObjectLibrary(**{**(library or {}), "cache_dir": cache_dir})
         env = GraspEnv(load(dataset_path), {n: lib.get(n) for n in object_names}, **kwargs)
         env.reset(seed=seed)
         return env

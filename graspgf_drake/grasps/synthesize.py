@@ -1,6 +1,13 @@
 """Builds a grasp example split: optimise candidates per object, verify them in Drake, keep the diverse.
 
     python -m graspgf_drake.grasps.synthesize --split train --objects 50 --out data/grasps/train.npz
+    python -m graspgf_drake.grasps.synthesize --folder my_meshes --split-name held_out [--units mm]
+
+With ``--folder DIR`` every mesh under DIR is built (units, stable resting pose and drop test as
+:mod:`graspgf_drake.objects` does; a mesh that cannot be built stops the run before anything is
+written), synthesised and verified into the split ``--split-name`` (default output
+``datasets/grasps/<NAME>.npz``); objects that end with no verified grasp are named at the end and
+listed in the progress file ("no_verified_grasp").
 
 Per object: ``--candidates`` grasps are optimised in a batch (energy of
 :mod:`graspgf_drake.grasps.energy`), the lowest-energy ones are lift-tested twice in the Drake plant
@@ -64,8 +71,10 @@ def most_diverse(grasps: list[dict], k: int) -> list[dict]:
     return [grasps[i] for i in chosen]
 
 
-def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> dict:
-    """Optimise, verify and select the grasps of one object (runs in a worker process)."""
+def process_object(name: str, cache_dir: str, settings: SynthesisSettings, library: dict | None = None) -> dict:
+    """Optimise, verify and select the grasps of one object (runs in a worker process).
+
+    ``library``: ObjectLibrary arguments (``ObjectLibrary.config()``), e.g. with a mesh folder."""
     import torch
 
     from graspgf_drake.grasps.optimizer import synthesize_grasps
@@ -76,7 +85,7 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    lib = ObjectLibrary(cache_dir=cache_dir)
+    lib = ObjectLibrary(**library) if library else ObjectLibrary(cache_dir=cache_dir)
     obj = lib.get(name)
     mesh = trimesh.load(obj.mesh_path, force="mesh", process=False)
     note = ""
@@ -116,11 +125,12 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings) -> di
             "object_pose": object_rest_pose(obj), "cloud": obj.cloud, "note": note}
 
 
-def process_object_safely(name: str, cache_dir: str, settings: SynthesisSettings) -> dict:
+def process_object_safely(name: str, cache_dir: str, settings: SynthesisSettings,
+                          library: dict | None = None) -> dict:
     """process_object, but an object that cannot be processed is recorded (with why), not fatal."""
     t0 = time.perf_counter()
     try:
-        return process_object(name, cache_dir, settings)
+        return process_object(name, cache_dir, settings, library)
     except Exception as e:  # noqa: BLE001 - one bad mesh must not end a multi-hour run
         return {"name": name, "kept": [], "n_candidates": 0, "n_tested": 0, "n_verified": 0, "t_optimise": 0.0,
                 "t_total": time.perf_counter() - t0, "error": f"{type(e).__name__}: {e}"}
@@ -182,6 +192,9 @@ class SplitWriter:
             if result.get(k):
                 stats[k] = result[k]
         self.progress["objects"][result["name"]] = {"n_kept": len(kept), **stats}
+        objs = self.progress["objects"]
+        self.progress["no_verified_grasp"] = sorted(n for n, o in objs.items() if o["n_kept"] == 0)
+        self.progress["failed_with_error"] = sorted(n for n, o in objs.items() if o.get("error"))
         atomic_write_text(self.progress_path, json.dumps(self.progress, indent=1))
 
 
@@ -201,10 +214,13 @@ def interleave_categories(names: list[str], category_of) -> list[str]:
 
 
 def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSettings, workers: int = 1,
-        quiet: bool = False) -> SplitWriter:
+        quiet: bool = False, library: dict | None = None, meta: dict | None = None) -> SplitWriter:
+    """``library``: ObjectLibrary arguments for the workers (default: the standard library in
+    ``cache_dir``); ``meta``: extra fields for the progress file (e.g. the split name)."""
     from tqdm import tqdm
 
     writer = SplitWriter(out, lock=True)  # LockedError if another run writes ``out``; released below
+    writer.progress.update(meta or {})
     if writer.removed_temporaries and not quiet:
         print(f"removed {len(writer.removed_temporaries)} temporary file(s) of killed runs next to {out}",
               file=sys.stderr)
@@ -214,12 +230,12 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
     bar.set_postfix(verified=len(writer.ds))
     t0 = time.perf_counter()
     if workers <= 1:
-        results = (process_object_safely(n, str(cache_dir), settings) for n in todo)
+        results = (process_object_safely(n, str(cache_dir), settings, library) for n in todo)
         pool = None
     else:
         import multiprocessing as mp
         pool = mp.get_context("spawn").Pool(workers)
-        results = pool.imap_unordered(_worker, [(n, str(cache_dir), settings) for n in todo])
+        results = pool.imap_unordered(_worker, [(n, str(cache_dir), settings, library) for n in todo])
     try:
         for r in results:
             writer.add(r)
@@ -257,17 +273,23 @@ def summary_text(writer: SplitWriter, elapsed: float, workers: int) -> str:
 
 
 def main(argv=None) -> int:
+    from graspgf_drake.objects.cli_options import add_folder_arguments, check_folder_arguments, library_kwargs
+
     prog = "python -m graspgf_drake.grasps.synthesize"
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.error = lambda message: ap.exit(2, f"{prog}: error: {message} (see --help)\n")  # one line
-    ap.add_argument("--split", choices=("train", "seen_unseen", "unseen_category"), default="train")
+    ap.add_argument("--split", choices=("train", "seen_unseen", "unseen_category"), default=None,
+                    help="split of the project's library (default train; with --folder use --split-name)")
     ap.add_argument("--objects", type=int, default=None, help="first N objects of the split (default: all)")
     ap.add_argument("--start", type=int, default=0, help="skip the first START objects of the split")
     ap.add_argument("--names", nargs="*", default=None, help="explicit object names instead of a split")
     ap.add_argument("--quick", action="store_true", help="the quick set: a few easy objects, small budgets")
-    ap.add_argument("--out", type=Path, required=True, help="output .npz (resumed if it exists; locked while running)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output .npz (resumed if it exists; locked while running); with --folder default "
+                         "datasets/grasps/<split name>.npz")
     ap.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE, help="object cache folder")
+    add_folder_arguments(ap)
     ap.add_argument("--candidates", type=int, default=SynthesisSettings.candidates)
     ap.add_argument("--iterations", type=int, default=SynthesisSettings.iterations)
     ap.add_argument("--verify-max", type=int, default=SynthesisSettings.verify_max)
@@ -283,23 +305,48 @@ def main(argv=None) -> int:
         v = getattr(args, name)
         if v is not None and v < low:
             ap.error(f"--{name.replace('_', '-')} {v}: must be >= {low}")
+    check_folder_arguments(ap, args)
+    folder = bool(args.folder)
+    if folder:
+        if args.split_name is None:
+            ap.error("--folder: give --split-name NAME, the split your meshes' grasps go to (e.g. held_out)")
+        if args.split is not None or args.quick:
+            ap.error(f"--folder: {'--split' if args.split is not None else '--quick'} picks the project's "
+                     "objects; the folder's objects go to --split-name")
+        if args.out is None:
+            args.out = Path("datasets") / "grasps" / f"{args.split_name}.npz"
+    else:
+        if args.split_name is not None or args.category_per is not None:
+            ap.error(f"{'--split-name' if args.split_name is not None else '--category-per'}: only with --folder DIR")
+        if args.out is None:
+            ap.error("--out: the output .npz is required (it has a default only with --folder)")
     from graspgf_drake.atomic_file import LockedError
-    from graspgf_drake.objects import ObjectLibrary, quick_object_names
+    from graspgf_drake.objects import MeshError, ObjectLibrary, quick_object_names
 
     try:
-        lib = ObjectLibrary(cache_dir=args.cache_dir)
+        if folder:
+            lib = ObjectLibrary(cache_dir=args.cache_dir, include_procedural=False, include_ycb=False,
+                                **library_kwargs(args))
+            if not lib.all_names():
+                raise ValueError(f"--folder {', '.join(map(str, args.folder))}: no mesh files "
+                                 "(.obj .stl .ply .off .glb .gltf) in it")
+        else:
+            lib = ObjectLibrary(cache_dir=args.cache_dir)
         if args.names is not None:
             if not args.names:
                 ap.error("--names: give at least one object name")
             known = set(lib.all_names())
             unknown = [n for n in args.names if n not in known]
             if unknown:
-                ap.error(f"--names: no such object(s) in the library: {', '.join(unknown)}")
+                hint = ("; objects of your own meshes need --folder DIR"
+                        if not folder and any(n.startswith("folder_") for n in unknown) else "")
+                ap.error(f"--names: no such object(s) in the library: {', '.join(unknown)}{hint}")
         if args.quick:
             names = quick_object_names()[:3]
             settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, seed=args.seed)
         else:
-            names = args.names or interleave_categories(lib.names(args.split), lib.category_of)
+            split = args.split_name if folder else (args.split or "train")
+            names = args.names or interleave_categories(lib.names(split), lib.category_of)
             settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep,
                                          max(args.keep, 8), args.seed)
         if args.plots:
@@ -307,12 +354,38 @@ def main(argv=None) -> int:
         names = names[args.start:]
         if args.objects is not None:
             names = names[:args.objects]
-        run(names, args.out, args.cache_dir, settings, workers=args.workers)
+        meta = None
+        if folder:
+            # Build every mesh first: a mesh that cannot be an object is refused before anything is written.
+            from graspgf_drake.objects.cli_options import build_line
+
+            bad = []
+            for n in names:
+                try:
+                    lib.get(n)
+                except MeshError as e:
+                    bad.append(f"{n}: {e}")
+                    continue
+                print(f"{n} [{lib.category_of(n)}]: {build_line(lib.build_info(n))}", file=sys.stderr)
+            if bad:
+                for line in bad:
+                    print(f"{prog}: error: {line}", file=sys.stderr)
+                print(f"{prog}: {len(bad)} of {len(names)} mesh(es) cannot be built; nothing written", file=sys.stderr)
+                return 1
+            meta = {"split": args.split_name, "library": {k: v for k, v in lib.config().items() if k != "cache_dir"}}
+        writer = run(names, args.out, args.cache_dir, settings, workers=args.workers,
+                     library=lib.config() if folder else None, meta=meta)
     except (LockedError, ValueError, OSError) as e:
         if args.debug:
             raise
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1
+    objs = writer.progress["objects"]
+    empty = [n for n in names if n in objs and objs[n]["n_kept"] == 0]
+    if empty:
+        why = [f"{n} (error: {objs[n]['error']}; retried by a rerun)" if objs[n].get("error") else
+               f"{n} ({objs[n].get('n_verified', 0)} of {objs[n].get('n_tested', 0)} lift-tested passed)" for n in empty]
+        print(f"{len(empty)} of {len(names)} object(s) ended with no verified grasp: {'; '.join(why)}", file=sys.stderr)
     return 0
 
 

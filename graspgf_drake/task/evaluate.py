@@ -3,6 +3,10 @@
     python -m graspgf_drake.task.evaluate --grasps data/grasps/seen_unseen.npz --policy scripted --episodes 40
     python -m graspgf_drake.task.evaluate --grasps data/grasps/unseen_category.npz --policy primitive \
         --checkpoint checkpoints/graspgf_primitive.pt --no-collision-approach
+    python -m graspgf_drake.task.evaluate --grasps datasets/grasps/held_out.npz --folder my_meshes [--units mm]
+
+Objects of your own meshes (``folder_...``, from ``synthesize --folder``) need the same ``--folder``
+and ``--units`` / ``--scale`` as their synthesis.
 
 Episodes follow the paper's evaluation: trajectory patterns of the chosen split without mixing
 noise (``--patterns test``), one sampled grasp per episode (a different one per visit of an
@@ -71,6 +75,8 @@ def main(argv=None) -> None:
     ap.add_argument("--scenario", type=Path, default=None,
                     help="scenario YAML (station + task settings; default: the paper's task, floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
+    from graspgf_drake.objects.cli_options import add_folder_arguments, check_folder_arguments, library_kwargs
+    add_folder_arguments(ap, split_name=False, category=False)
     ap.add_argument("--json", type=Path, default=None, help="write per-episode rows and the summary here")
     ap.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     prog = ap.prog
@@ -80,18 +86,21 @@ def main(argv=None) -> None:
         ap.error(f"--episodes {args.episodes}: must be >= 1")
     if args.close_steps < 0:
         ap.error(f"--close-steps {args.close_steps}: must be >= 0")
+    check_folder_arguments(ap, args)
     from graspgf_drake.objects import ObjectLibrary
     from graspgf_drake.scenario import load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
         ds = dsio.load(args.grasps)
-        lib = ObjectLibrary(cache_dir=args.cache_dir)
+        lib = ObjectLibrary(cache_dir=args.cache_dir, **library_kwargs(args))
         known = set(lib.all_names())
         unknown = sorted({str(n) for n in ds.object_names} - known)
         if unknown:
+            hint = ("; objects of your own meshes need --folder DIR (as given to synthesize)"
+                    if any(n.startswith("folder_") for n in unknown) else "")
             raise ValueError(f"{args.grasps}: names objects the library in {args.cache_dir} does not have: "
-                             f"{', '.join(unknown[:5])}{' ...' if len(unknown) > 5 else ''}")
+                             f"{', '.join(unknown[:5])}{' ...' if len(unknown) > 5 else ''}{hint}")
         objects = {str(n): lib.get(str(n)) for n in ds.object_names}
         policy = make_policy(args.policy, args.checkpoint, args.close_steps, task=scenario.task)
     except (ValueError, OSError) as e:
