@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-SNAP_ANGLE = 0.1  # rad: a stable face this close to pointing down means the file pose is a rest
+SNAP_ANGLE = 0.2  # rad: a stable face this close to pointing down means the file pose is a rest (coarse round sides)
 DROP_GAP = 1e-3  # m above the table at the start of the drop test
 DROP_NUDGE = 0.02  # rad about a horizontal axis at the start
 DROP_SECONDS = 1.0
