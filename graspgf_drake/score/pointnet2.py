@@ -84,20 +84,25 @@ class PointNet2Config:
     sa: tuple[SAConfig, ...] = (SAConfig(64, 0.04, 16, (32, 64)), SAConfig(16, 0.08, 16, (64, 128)))
     global_mlp: tuple[int, ...] = (256, 512)
     global_scale: float = 0.1    # metres; absolute centre coordinates are divided by it in the global SA
+    # Per-cloud MLP after the global max-pool (ReLU after every layer); () = none. The released
+    # GraspGF code has 1024 -> 1024 -> 512 here (its ``obj_global_enc``).
+    head: tuple[int, ...] = ()
 
     @property
     def out_dim(self) -> int:
-        return self.global_mlp[-1]
+        return self.head[-1] if self.head else self.global_mlp[-1]
 
     def to_dict(self) -> dict:
         return {"n_points": self.n_points, "sa": [[s.n_centres, s.radius, s.n_neighbours, list(s.mlp)] for s in self.sa],
-                "global_mlp": list(self.global_mlp), "global_scale": self.global_scale}
+                "global_mlp": list(self.global_mlp), "global_scale": self.global_scale, "head": list(self.head)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "PointNet2Config":
+        """Inverse of :meth:`to_dict`; keys added later (``head``) default to the old behaviour."""
         return cls(n_points=int(d["n_points"]),
                    sa=tuple(SAConfig(int(c), float(r), int(k), tuple(int(w) for w in m)) for c, r, k, m in d["sa"]),
-                   global_mlp=tuple(int(w) for w in d["global_mlp"]), global_scale=float(d["global_scale"]))
+                   global_mlp=tuple(int(w) for w in d["global_mlp"]), global_scale=float(d["global_scale"]),
+                   head=tuple(int(w) for w in d.get("head", ())))
 
 
 @dataclass
@@ -126,7 +131,10 @@ def build_groups(cloud: torch.Tensor, cfg: PointNet2Config) -> Groups:
     """FPS + ball query for every SA layer of ``cloud`` (B, N, 3), in any frame (rigid invariance)."""
     if cloud.ndim != 3 or cloud.shape[-1] != 3:
         raise ValueError(f"build_groups: cloud must have shape (B, N, 3), got {tuple(cloud.shape)}")
-    sub = farthest_point_sample(cloud, cfg.n_points)
+    if cloud.shape[1] == cfg.n_points:  # the whole cloud (the released 1024 points): no subsampling
+        sub = torch.arange(cfg.n_points, device=cloud.device).expand(cloud.shape[0], -1).contiguous()
+    else:
+        sub = farthest_point_sample(cloud, cfg.n_points)
     pts = gather(cloud, sub)
     centres, neighbours = [], []
     for sa in cfg.sa:
@@ -160,6 +168,7 @@ class PointNet2Encoder(nn.Module):
             c_in = sa.mlp[-1]
         self.sa_mlps = nn.ModuleList(mlps)
         self.global_mlp = shared_mlp([3 + c_in, *cfg.global_mlp])
+        self.head = shared_mlp([cfg.global_mlp[-1], *cfg.head]) if cfg.head else None
 
     def forward(self, cloud: torch.Tensor, groups: Groups | None = None) -> torch.Tensor:
         if cloud.ndim != 3 or cloud.shape[-1] != 3:
@@ -181,4 +190,5 @@ class PointNet2Encoder(nn.Module):
             feats = mlp(x).amax(dim=2)                                     # (B, S, C)
             pts = centres
         x = torch.cat([pts / self.cfg.global_scale, feats], dim=-1)
-        return self.global_mlp(x).amax(dim=1)
+        g = self.global_mlp(x).amax(dim=1)
+        return g if self.head is None else self.head(g)

@@ -9,8 +9,10 @@ at t = 1 down to t = eps (score_sde's sampling eps 1e-3), on normalised joints:
 * ``"sde"``: reverse-time SDE, Euler-Maruyama, with a last noise-free step (score_sde's
   "reverse diffusion" predictor, no corrector).
 
-The condition (cloud, wrist pose) is encoded once and shared by the n samples. Results are clipped to
-the normalised range [-1, 1] and returned in radians.
+The condition (cloud, wrist pose) is encoded once and shared by the n samples. The samplers run in the
+model's state space (the 36-D sin/cos of the joints for ``joint_encoding="sincos36"``, mapped back
+by atan2 at the end, as the released code does). Results are clipped to the normalised range
+[-1, 1] and returned in radians.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 import torch
 
 from graspgf_drake import hand_description as hd
-from graspgf_drake.score.score_net import N_JOINTS, ScoreNet
+from graspgf_drake.score.score_net import ScoreNet
 
 METHODS = ("ode", "rk45", "sde")
 
@@ -44,7 +46,8 @@ def sample_normalised(model: ScoreNet, cloud, wrist_pos, wrist_quat, n: int = 16
     cond = model.encode(model.prepared(cloud), pos, quat).expand(n, -1)
     sde = model.sde
     gen = torch.Generator().manual_seed(int(seed))
-    x = torch.randn(n, N_JOINTS, generator=gen).to(dev)
+    d = model.state_dim
+    x = torch.randn(n, d, generator=gen).to(dev)
 
     def score(x, t: float):
         return model(x, torch.full((n,), t, device=dev), cond)
@@ -53,14 +56,14 @@ def sample_normalised(model: ScoreNet, cloud, wrist_pos, wrist_quat, n: int = 16
         from scipy.integrate import solve_ivp
 
         def f(t, y):
-            xt = torch.as_tensor(y, dtype=torch.float32, device=dev).reshape(n, N_JOINTS)
+            xt = torch.as_tensor(y, dtype=torch.float32, device=dev).reshape(n, d)
             tt = torch.full((n,), float(t), device=dev)
             dx = -0.5 * sde.beta(tt)[:, None] * (xt + score(xt, float(t)))
             return dx.cpu().numpy().reshape(-1).astype(np.float64)
 
         sol = solve_ivp(f, (sde.T, eps), x.cpu().numpy().reshape(-1).astype(np.float64), rtol=1e-5, atol=1e-5,
                         method="RK45")
-        x = torch.as_tensor(sol.y[:, -1], dtype=torch.float32, device=dev).reshape(n, N_JOINTS)
+        x = torch.as_tensor(sol.y[:, -1], dtype=torch.float32, device=dev).reshape(n, d)
     else:
         ts = torch.linspace(sde.T, eps, steps + 1).tolist()
         for i in range(steps):
@@ -73,10 +76,10 @@ def sample_normalised(model: ScoreNet, cloud, wrist_pos, wrist_quat, n: int = 16
             else:
                 x = x + (-0.5 * beta * x - beta * s) * dt
                 if i < steps - 1:
-                    x = x + torch.sqrt(beta * -dt) * torch.randn(n, N_JOINTS, generator=gen).to(dev)
+                    x = x + torch.sqrt(beta * -dt) * torch.randn(n, d, generator=gen).to(dev)
     if not torch.isfinite(x).all():
         raise FloatingPointError("sampler diverged (non-finite joints); try more steps or method='rk45'")
-    return x.clamp(-1.0, 1.0)
+    return model.to_joints(x).clamp(-1.0, 1.0)
 
 
 def sample_joints(model: ScoreNet, cloud_O, wrist_pos, wrist_quat, n: int = 16, steps: int = 200, seed: int = 0,

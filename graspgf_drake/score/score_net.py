@@ -3,7 +3,9 @@
 Inputs (paper, Implementation Details): normalised joints J~ (B, 18), the object cloud o and the
 wrist pose b. The cloud is projected into the wrist frame inside the network (batched), encoded by
 PointNet++ into 512-D; the joints are encoded into 1024-D by an MLP; t by Gaussian Fourier features
-into 512-D. The concatenation goes through an MLP to 18-D, and the output is divided by std(t)
+into 512-D. Two named variants (:data:`ARCHS`): ``small`` (the default config, raw joints, one trunk
+MLP to 18-D) and ``released`` (the authors' code: sin/cos joints, 36-D state and score, the condition
+concatenated again before the second trunk MLP). The output is divided by std(t)
 (score_sde's ``scale_by_sigma``): the network then predicts -z, an O(1) quantity at every noise
 level, instead of a score whose size grows like 1/std(t) as t -> 0.
 
@@ -25,40 +27,133 @@ import torch
 from torch import nn
 
 from graspgf_drake import hand_description as hd
-from graspgf_drake.score.pointnet2 import Groups, PointNet2Config, PointNet2Encoder, build_groups, gather
+from graspgf_drake.score.pointnet2 import Groups, PointNet2Config, PointNet2Encoder, SAConfig, build_groups, gather
 from graspgf_drake.score.sde import VPSDE
 from graspgf_drake.torch_rotations import quat_to_matrix
 
 N_JOINTS = len(hd.ACTUATED_JOINTS)
 
 
+JOINT_ENCODINGS = ("raw", "sincos", "sincos36")
+ACTIVATIONS = {"silu": nn.SiLU, "relu": nn.ReLU}
+
+
 @dataclass(frozen=True)
 class ScoreNetConfig:
+    """Sizes of the score network. The defaults are the ``small`` variant (what every checkpoint
+    before the ``released`` variant was trained with); :meth:`released` is the authors' network.
+
+    ``joint_encoding``:
+      * ``"raw"``: the state is the 18 normalised joints J; the net sees J and outputs an 18-D score.
+      * ``"sincos"``: the state is J, the net sees [J, sin(pi J), cos(pi J)] (54-D), 18-D score.
+      * ``"sincos36"``: the released code's ``space='riemann'``: the state is x = [sin J_0, cos J_0,
+        sin J_1, cos J_1, ...] (36-D, interleaved, J in radians-as-normalised-units); diffusion,
+        DSM and sampling happen in that 36-D space, and the 36-D score s is mapped back to J by the
+        chain rule d/dJ_j (x . s) = cos J_j s_sin,j - sin J_j s_cos,j (:meth:`ScoreNet.joint_score`).
+    ``fusion2``: empty: one MLP [cond, joints, time] -> fusion... -> out. Non-empty (released): MLP1
+    [object, joints, time] -> fusion (no activation after its last layer), then the condition
+    [object, time] is concatenated again and MLP2 -> fusion2... -> out.
+    """
+
     pointnet: PointNet2Config = field(default_factory=PointNet2Config)
     joint_hidden: int = 256
     joint_dim: int = 1024
     time_dim: int = 512
     fourier_scale: float = 16.0
     fusion: tuple[int, ...] = (256, 256)
-    joint_encoding: str = "raw"   # "raw": J; "sincos": [J, sin(pi J), cos(pi J)]
+    joint_encoding: str = "raw"
     beta_min: float = 0.1
     beta_max: float = 10.0
+    activation: str = "silu"        # joint MLP, time projection and trunk (the encoder always uses ReLU)
+    fusion2: tuple[int, ...] = ()
 
     def __post_init__(self):
-        if self.joint_encoding not in ("raw", "sincos"):
-            raise ValueError(f"joint_encoding must be 'raw' or 'sincos', got {self.joint_encoding!r}")
+        if self.joint_encoding not in JOINT_ENCODINGS:
+            raise ValueError(f"joint_encoding must be one of {JOINT_ENCODINGS}, got {self.joint_encoding!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {tuple(ACTIVATIONS)}, got {self.activation!r}")
+
+    @property
+    def state_dim(self) -> int:
+        """Dimension of the diffused state x (and of the network's output score)."""
+        return 2 * N_JOINTS if self.joint_encoding == "sincos36" else N_JOINTS
+
+    @classmethod
+    def small(cls) -> "ScoreNetConfig":
+        """Today's small network (~1 ms a^p at batch 1 on one CPU core): 512 points, SA 64 x 16 and
+        16 x 16, raw joints, SiLU, one trunk MLP. Equal to ``ScoreNetConfig()``."""
+        return cls()
+
+    @classmethod
+    def released(cls) -> "ScoreNetConfig":
+        """The network of the authors' released code (human-assisting-dex-grasp,
+        Networks/SDENets_update.py ``CondScoreModel`` with hidden_dim 1024, embed_dim 512,
+        space='riemann', relative=True; Networks/pointnet2/pointnet2_backbone.py):
+        1024 points; SA1 512 centres r 0.04 32 nbrs MLP 64,64,128; SA2 256 centres r 0.1 16 nbrs MLP
+        128,128,256; SA3 global 256,512,1024; object head 1024,512; joints sin/cos 36 -> 1024 -> 1024;
+        time Gaussian Fourier (scale 30) 512 -> 512; trunk 2048 -> 1024 -> 1024, condition again,
+        2048 -> 1024 -> 36; ReLU. Deviations (shared with ``small``): no BatchNorm in the encoder,
+        local offsets divided by the SA radius and global coordinates by 0.1 m."""
+        pn = PointNet2Config(n_points=1024, sa=(SAConfig(512, 0.04, 32, (64, 64, 128)),
+                                                SAConfig(256, 0.1, 16, (128, 128, 256))),
+                             global_mlp=(256, 512, 1024), head=(1024, 512))
+        return cls(pointnet=pn, joint_hidden=1024, joint_dim=1024, time_dim=512, fourier_scale=30.0,
+                   fusion=(1024, 1024), fusion2=(1024,), joint_encoding="sincos36", activation="relu")
 
     def to_dict(self) -> dict:
         return {"pointnet": self.pointnet.to_dict(), "joint_hidden": self.joint_hidden, "joint_dim": self.joint_dim,
                 "time_dim": self.time_dim, "fourier_scale": self.fourier_scale, "fusion": list(self.fusion),
-                "joint_encoding": self.joint_encoding, "beta_min": self.beta_min, "beta_max": self.beta_max}
+                "joint_encoding": self.joint_encoding, "beta_min": self.beta_min, "beta_max": self.beta_max,
+                "activation": self.activation, "fusion2": list(self.fusion2)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "ScoreNetConfig":
+        """Inverse of :meth:`to_dict`. Keys added after the first checkpoints (``activation``,
+        ``fusion2``, ``pointnet.head``) default to the small network's values, so old files load
+        unchanged."""
         d = dict(d)
         d["pointnet"] = PointNet2Config.from_dict(d["pointnet"])
         d["fusion"] = tuple(int(w) for w in d["fusion"])
+        d["fusion2"] = tuple(int(w) for w in d.get("fusion2", ()))
         return cls(**d)
+
+
+ARCHS = {"small": ScoreNetConfig.small, "released": ScoreNetConfig.released}
+
+
+def arch_config(name: str) -> ScoreNetConfig:
+    """The named architecture (``small`` or ``released``)."""
+    if name not in ARCHS:
+        raise ValueError(f"unknown architecture {name!r}; choose one of {sorted(ARCHS)}")
+    return ARCHS[name]()
+
+
+def mlp(widths: list[int], act: type[nn.Module], last_act: bool) -> nn.Sequential:
+    """Linear layers through ``widths`` with ``act`` between them (and after the last if ``last_act``)."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(widths[:-1], widths[1:])):
+        layers.append(nn.Linear(a, b))
+        if last_act or i < len(widths) - 2:
+            layers.append(act())
+    return nn.Sequential(*layers)
+
+
+def sincos_embed(joints_n: torch.Tensor) -> torch.Tensor:
+    """(B, 18) -> (B, 36) interleaved [sin J_0, cos J_0, sin J_1, ...] (the released ``action2grad``)."""
+    return torch.stack([torch.sin(joints_n), torch.cos(joints_n)], dim=-1).reshape(joints_n.shape[0], -1)
+
+
+def sincos_chain_rule(score_x: torch.Tensor, joints_n: torch.Tensor) -> torch.Tensor:
+    """Score (B, 36) on x = sincos_embed(J) -> (B, 18) on J: d/dJ (x(J) . s) = cos J s_sin - sin J s_cos
+    (the released ``action2grad(..., inv=True, cur_x=...)``)."""
+    s = score_x.reshape(score_x.shape[0], -1, 2)
+    return torch.cos(joints_n) * s[..., 0] - torch.sin(joints_n) * s[..., 1]
+
+
+def sincos_to_joints(x: torch.Tensor) -> torch.Tensor:
+    """(B, 36) -> (B, 18): atan2(sin, cos) per joint (the released inverse ``action2grad``)."""
+    s = x.reshape(x.shape[0], -1, 2)
+    return torch.atan2(s[..., 0], s[..., 1])
 
 
 def project_to_wrist(cloud: torch.Tensor, wrist_pos: torch.Tensor, wrist_quat: torch.Tensor) -> torch.Tensor:
@@ -80,12 +175,12 @@ def check_input(name: str, x: torch.Tensor, shape: tuple, device: torch.device) 
 
 
 class GaussianFourierTime(nn.Module):
-    """t -> [sin(2 pi W t), cos(2 pi W t)] with fixed W ~ N(0, scale^2), then a Linear + SiLU."""
+    """t -> [sin(2 pi W t), cos(2 pi W t)] with fixed W ~ N(0, scale^2), then a Linear + activation."""
 
-    def __init__(self, dim: int, scale: float):
+    def __init__(self, dim: int, scale: float, act: type[nn.Module] = nn.SiLU):
         super().__init__()
         self.register_buffer("W", torch.randn(dim // 2) * scale)
-        self.proj = nn.Sequential(nn.Linear(dim, dim), nn.SiLU())
+        self.proj = nn.Sequential(nn.Linear(dim, dim), act())
 
     def forward(self, t: torch.Tensor) -> torch.Tensor:
         a = 2 * math.pi * t[:, None] * self.W[None, :]
@@ -101,27 +196,45 @@ class PreparedCloud:
 
 
 class ScoreNet(nn.Module):
-    """s(J~ | o, b, t) on normalised joints. Split in two so callers can cache the condition:
-    ``encode(cloud, wrist_pos, wrist_quat) -> (B, 512)`` and ``forward(joints_n, t, cond) -> (B, 18)``."""
+    """s(x | o, b, t) on the diffused state x (the normalised joints, or their sin/cos for
+    ``joint_encoding="sincos36"``; see :class:`ScoreNetConfig`). Split in two so callers can cache
+    the condition: ``encode(cloud, wrist_pos, wrist_quat) -> (B, cond_dim)`` and
+    ``forward(x, t, cond) -> (B, state_dim)``; :meth:`joint_score` gives the score on the joints."""
 
     def __init__(self, cfg: ScoreNetConfig = ScoreNetConfig()):
         super().__init__()
         self.cfg = cfg
         self.sde = VPSDE(cfg.beta_min, cfg.beta_max)
         self.encoder = PointNet2Encoder(cfg.pointnet)
-        j_in = N_JOINTS * (3 if cfg.joint_encoding == "sincos" else 1)
-        self.joint_mlp = nn.Sequential(nn.Linear(j_in, cfg.joint_hidden), nn.SiLU(),
-                                       nn.Linear(cfg.joint_hidden, cfg.joint_dim), nn.SiLU())
-        self.time_embed = GaussianFourierTime(cfg.time_dim, cfg.fourier_scale)
-        widths = [cfg.pointnet.out_dim + cfg.joint_dim + cfg.time_dim, *cfg.fusion]
-        layers: list[nn.Module] = []
-        for a, b in zip(widths[:-1], widths[1:]):
-            layers += [nn.Linear(a, b), nn.SiLU()]
-        layers.append(nn.Linear(widths[-1], N_JOINTS))
-        self.fusion = nn.Sequential(*layers)
+        act = ACTIVATIONS[cfg.activation]
+        j_in = {"raw": N_JOINTS, "sincos": 3 * N_JOINTS, "sincos36": 2 * N_JOINTS}[cfg.joint_encoding]
+        self.joint_mlp = mlp([j_in, cfg.joint_hidden, cfg.joint_dim], act, last_act=True)
+        self.time_embed = GaussianFourierTime(cfg.time_dim, cfg.fourier_scale, act)
+        d_in = cfg.pointnet.out_dim + cfg.joint_dim + cfg.time_dim
+        out = cfg.state_dim
+        if cfg.fusion2:
+            self.fusion = mlp([d_in, *cfg.fusion], act, last_act=False)
+            self.fusion2 = mlp([cfg.fusion[-1] + cfg.pointnet.out_dim + cfg.time_dim, *cfg.fusion2, out], act,
+                               last_act=False)
+        else:
+            self.fusion = mlp([d_in, *cfg.fusion, out], act, last_act=False)
+            self.fusion2 = None
         self.register_buffer("joint_lower", torch.as_tensor(hd.ACTUATED_LOWER, dtype=torch.float32), persistent=False)
         self.register_buffer("joint_upper", torch.as_tensor(hd.ACTUATED_UPPER, dtype=torch.float32), persistent=False)
         self._prepared: OrderedDict[bytes, PreparedCloud] = OrderedDict()
+
+    @property
+    def state_dim(self) -> int:
+        return self.cfg.state_dim
+
+    # -- joints <-> diffused state -----------------------------------------------------------------
+    def embed(self, joints_n: torch.Tensor) -> torch.Tensor:
+        """Normalised joints (B, 18) -> the diffused state x (B, state_dim)."""
+        return sincos_embed(joints_n) if self.cfg.joint_encoding == "sincos36" else joints_n
+
+    def to_joints(self, x: torch.Tensor) -> torch.Tensor:
+        """Inverse of :meth:`embed` (atan2 of each sin/cos pair for ``sincos36``)."""
+        return sincos_to_joints(x) if self.cfg.joint_encoding == "sincos36" else x
 
     @property
     def device(self) -> torch.device:
@@ -185,18 +298,42 @@ class ScoreNet(nn.Module):
         return self.encoder.forward_subsampled(project_to_wrist(pts, wrist_pos, wrist_quat), groups)
 
     # -- score -----------------------------------------------------------------------------------
-    def forward(self, joints_n: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        """Score (B, 18) of normalised joints at noise level t (B,) given the encoded condition (B, 512)."""
+    def score_state(self, x: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` without the input checks (what traced code calls)."""
+        j = x
+        if self.cfg.joint_encoding == "sincos":
+            j = torch.cat([j, torch.sin(math.pi * j), torch.cos(math.pi * j)], dim=-1)
+        tf = self.time_embed(t)
+        h = self.fusion(torch.cat([cond, self.joint_mlp(j), tf], dim=-1))
+        if self.fusion2 is not None:
+            h = self.fusion2(torch.cat([h, cond, tf], dim=-1))
+        return h / self.sde.std(t)[:, None]
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """Score (B, state_dim) of the state x (B, state_dim) at noise level t (B,) given the encoded
+        condition (B, cond_dim). For ``raw``/``sincos`` the state is the normalised joints."""
+        check_input("x" if self.cfg.joint_encoding == "sincos36" else "joints_n", x, (None, self.state_dim),
+                    self.device)
+        b = x.shape[0]
+        check_input("t", t, (b,), self.device)
+        check_input("cond", cond, (b, self.cond_dim), self.device)
+        return self.score_state(x, t, cond)
+
+    def joint_score_unchecked(self, joints_n: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """:meth:`joint_score` without the input checks (traceable)."""
+        if self.cfg.joint_encoding == "sincos36":
+            return sincos_chain_rule(self.score_state(sincos_embed(joints_n), t, cond), joints_n)
+        return self.score_state(joints_n, t, cond)
+
+    def joint_score(self, joints_n: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """Score (B, 18) on the normalised joints: the state score, mapped back by the chain rule for
+        ``sincos36`` (for ``raw``/``sincos`` it is :meth:`forward`)."""
         check_input("joints_n", joints_n, (None, N_JOINTS), self.device)
         b = joints_n.shape[0]
         check_input("t", t, (b,), self.device)
         check_input("cond", cond, (b, self.cond_dim), self.device)
-        j = joints_n
-        if self.cfg.joint_encoding == "sincos":
-            j = torch.cat([j, torch.sin(math.pi * j), torch.cos(math.pi * j)], dim=-1)
-        h = torch.cat([cond, self.joint_mlp(j), self.time_embed(t)], dim=-1)
-        return self.fusion(h) / self.sde.std(t)[:, None]
+        return self.joint_score_unchecked(joints_n, t, cond)
 
     def score(self, joints_n, t, cloud, wrist_pos, wrist_quat, groups: Groups | None = None) -> torch.Tensor:
-        """Convenience: ``forward(joints_n, t, encode(cloud, wrist_pos, wrist_quat, groups))``."""
-        return self(joints_n, t, self.encode(cloud, wrist_pos, wrist_quat, groups))
+        """Convenience: ``joint_score(joints_n, t, encode(cloud, wrist_pos, wrist_quat, groups))`` (B, 18)."""
+        return self.joint_score(joints_n, t, self.encode(cloud, wrist_pos, wrist_quat, groups))
