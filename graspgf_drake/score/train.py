@@ -1,6 +1,11 @@
 """Denoising score-matching training of the GraspGF ScoreNet on a grasp data set.
 
-``python -m graspgf_drake.score.train --data train.npz [--val val.npz] --out DIR``
+``python -m graspgf_drake.score.train --data train.npz [--val val.npz | --val-fraction 0.1] --arch small|released --out DIR``
+
+Validation: ``--val FILE``, or (default) a split of ``--data`` BY OBJECT: ``--val-fraction`` of the
+objects (seeded by ``--seed``; at least one when there are two or more objects) and all their
+grasps are held out, so no object is in both sets (a split by grasp would put other grasps of the
+validation objects in training). The split is written to ``DIR/split.json``.
 
 Adam (lr 2e-4), an EMA of the weights (decay 0.999; the EMA is what ``load_score_model`` returns),
 gradient clipping at norm 1.0, a tqdm bar, ``DIR/loss.png`` and ``DIR/last.pt`` written every
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import math
 import random
 import time
@@ -33,7 +39,7 @@ from tqdm import tqdm
 from graspgf_drake.grasps import dataset as gds
 from graspgf_drake.score.checkpoint import load_state, read_checkpoint, save_checkpoint
 from graspgf_drake.score.pointnet2 import build_groups
-from graspgf_drake.score.score_net import ScoreNet, ScoreNetConfig
+from graspgf_drake.score.score_net import ARCHS, ScoreNet, ScoreNetConfig, arch_config
 from graspgf_drake.score.sde import dsm_loss
 
 CHECKPOINT_NAME = "last.pt"
@@ -100,7 +106,32 @@ class _Tensors:
     def loss(self, model: ScoreNet, idx: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
         o = self.obj[idx]
         cond = model.encode(self.clouds[o], self.pos[idx], self.quat[idx], self.groups.index(o))
-        return dsm_loss(lambda x, t: model(x, t, cond), self.joints[idx], model.sde, gen)
+        return dsm_loss(lambda x, t: model(x, t, cond), model.embed(self.joints[idx]), model.sde, gen)
+
+
+def subset_objects(ds: gds.GraspDataset, objects: np.ndarray) -> gds.GraspDataset:
+    """The grasps of the objects with indices ``objects`` (object arrays re-indexed)."""
+    objects = np.asarray(sorted(set(int(k) for k in objects)), dtype=np.int64)
+    remap = np.full(len(ds.object_names), -1, dtype=np.int64)
+    remap[objects] = np.arange(len(objects))
+    keep = np.flatnonzero(remap[ds.object_index] >= 0)
+    return gds.GraspDataset(ds.joints[keep], ds.wrist_pos[keep], ds.wrist_quat[keep], remap[ds.object_index[keep]],
+                            ds.object_names[objects], ds.object_pose[objects], ds.clouds[objects])
+
+
+def split_by_object(ds: gds.GraspDataset, fraction: float, seed: int = 0) -> tuple[gds.GraspDataset, gds.GraspDataset]:
+    """(train, val): ``fraction`` of the objects that have grasps (at least one object when two or
+    more have grasps, and never all of them) go to val with all their grasps; seeded."""
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"val fraction must be in [0, 1), got {fraction}")
+    used = np.unique(ds.object_index)
+    n_val = int(round(fraction * len(used)))
+    if fraction > 0 and len(used) >= 2:
+        n_val = min(max(n_val, 1), len(used) - 1)
+    else:
+        n_val = 0
+    perm = np.random.default_rng(seed).permutation(used)
+    return subset_objects(ds, perm[n_val:]), subset_objects(ds, perm[:n_val])
 
 
 def _rng_state() -> dict:
@@ -190,7 +221,7 @@ def train(cfg: TrainConfig, data: gds.GraspDataset, val: gds.GraspDataset | None
     ckpt_path = out / CHECKPOINT_NAME
     if cfg.resume and ckpt_path.exists():
         ck = read_checkpoint(ckpt_path, device)
-        if ck["config"] != cfg.model.to_dict():
+        if ScoreNetConfig.from_dict(ck["config"]) != cfg.model:
             raise ValueError(f"{ckpt_path}: checkpoint was trained with another model config; use a new --out")
         load_state(model, ck["model"], f"{ckpt_path} (model)")
         load_state(ema, ck["ema"], f"{ckpt_path} (ema)")
@@ -243,7 +274,9 @@ def train(cfg: TrainConfig, data: gds.GraspDataset, val: gds.GraspDataset | None
             steps_run += 1
             train_losses.append(float(loss.detach()))
             bar.update(1)
-            bar.set_postfix(loss=f"{train_losses[-1]:.3f}", epoch=epoch)
+            if steps_run % 10 == 1 or steps_run < 10:
+                rate = steps_run * cfg.batch_size / max(time.monotonic() - t_start, 1e-9)
+                bar.set_postfix(loss=f"{train_losses[-1]:.3f}", epoch=epoch, samples_s=f"{rate:.0f}")
             if cfg.checkpoint_every and step % cfg.checkpoint_every == 0:
                 checkpoint()
         if in_epoch >= steps_per_epoch:
@@ -266,6 +299,11 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m graspgf_drake.score.train", description=__doc__.split("\n\n")[0])
     p.add_argument("--data", required=True, type=Path, help="training grasp data set (.npz, grasps.dataset format)")
     p.add_argument("--val", type=Path, help="validation data set; its EMA DSM loss is logged per epoch")
+    p.add_argument("--val-fraction", type=float, default=0.1,
+                   help="without --val: hold out this fraction of --data's OBJECTS (all their grasps) for "
+                        "validation (default 0.1; 0 = no validation)")
+    p.add_argument("--arch", default="small", choices=sorted(ARCHS),
+                   help="score network: 'small' (today's, ~1 ms a^p) or 'released' (the authors' network)")
     p.add_argument("--out", required=True, type=Path, help="output folder (last.pt, loss.png); resumed if present")
     p.add_argument("--epochs", type=int, default=100)
     p.add_argument("--batch-size", type=int, default=256)
@@ -278,11 +316,22 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, help="stop (with a checkpoint) at this total step count")
     p.add_argument("--checkpoint-every", type=int, default=500, help="steps between checkpoints")
     p.add_argument("--val-every", type=int, default=1, help="epochs between validation losses")
-    p.add_argument("--joint-encoding", default="raw", choices=("raw", "sincos"))
+    p.add_argument("--joint-encoding", default=None, choices=("raw", "sincos", "sincos36"),
+                   help="override the architecture's joint encoding (small: raw, released: sincos36)")
     p.add_argument("--no-resume", action="store_true", help="start afresh even if OUT/last.pt exists")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
     p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     return p
+
+
+def _write_split(path: Path, data: gds.GraspDataset, val: gds.GraspDataset, a: argparse.Namespace) -> None:
+    import json
+
+    from graspgf_drake.atomic_file import atomic_write_text
+    info = {"data": str(a.data), "val": str(a.val) if a.val else None, "val_fraction": a.val_fraction, "seed": a.seed,
+            "train_objects": data.object_names.tolist(), "val_objects": val.object_names.tolist(),
+            "train_grasps": len(data), "val_grasps": len(val)}
+    atomic_write_text(path, json.dumps(info, indent=1))
 
 
 def main(argv: list[str] | None = None) -> TrainResult:
@@ -303,6 +352,8 @@ def main(argv: list[str] | None = None) -> TrainResult:
             ap.error(f"--{name.replace('_', '-')} {v}: must be >= {low}")
     if a.max_minutes is not None and not (math.isfinite(a.max_minutes) and a.max_minutes > 0):
         ap.error(f"--max-minutes {a.max_minutes}: must be a positive number")
+    if not (math.isfinite(a.val_fraction) and 0.0 <= a.val_fraction < 1.0):
+        ap.error(f"--val-fraction {a.val_fraction}: must be in [0, 1)")
     try:
         lr = a.lr if a.lr is not None else 2e-4
         ckpt_path = a.out / CHECKPOINT_NAME
@@ -320,6 +371,14 @@ def main(argv: list[str] | None = None) -> TrainResult:
             torch.set_num_threads(a.threads)
         data = gds.load(a.data)
         val = gds.load(a.val) if a.val else None
+        if val is None and a.val_fraction > 0:
+            data, val = split_by_object(data, a.val_fraction, a.seed)
+            print(f"validation: {len(val.object_names)} of {len(val.object_names) + len(data.object_names)} objects "
+                  f"({len(val)} grasps) held out of {a.data} by object (--val-fraction {a.val_fraction:g})",
+                  file=sys.stderr)
+        model_cfg = arch_config(a.arch)
+        if a.joint_encoding is not None:
+            model_cfg = dataclasses.replace(model_cfg, joint_encoding=a.joint_encoding)
     except (ValueError, OSError) as e:
         if a.debug:
             raise
@@ -328,7 +387,10 @@ def main(argv: list[str] | None = None) -> TrainResult:
     cfg = TrainConfig(out=a.out, epochs=a.epochs, batch_size=a.batch_size, lr=lr, ema=a.ema, seed=a.seed,
                       device=a.device, max_minutes=a.max_minutes, max_steps=a.max_steps,
                       checkpoint_every=a.checkpoint_every, val_every=a.val_every, resume=not a.no_resume,
-                      model=ScoreNetConfig(joint_encoding=a.joint_encoding))
+                      model=model_cfg)
+    a.out.mkdir(parents=True, exist_ok=True)
+    if val is not None:
+        _write_split(a.out / "split.json", data, val, a)
     res = train(cfg, data, val)
     print(f"step {res.step}, epoch {res.epoch}, last train loss {res.train_losses[-1] if res.train_losses else float('nan'):.4f}"
           f", {res.samples_per_s:.0f} samples/s, checkpoint {res.checkpoint}")
