@@ -134,6 +134,15 @@ def bench_arch(arch: str, a, dev, ds, episodes) -> None:
             print(f"  encoder cache {tol[0] * 1e3:4.0f} mm / {np.rad2deg(tol[1]):4.1f} deg: hit rate "
                   f"{pc.hits / max(pc.hits + pc.misses, 1):5.1%}, per tick {_pct(ts)}, cos(a^p, exact) mean "
                   f"{c.mean():.4f} p5 {np.percentile(c, 5):.4f}")
+        pb = PrimitivePolicy(model, encoder_bf16=True)
+        acts, ts = run_episodes(pb, episodes)
+        c = _cos(acts, ref)
+        print(f"  bf16 encoder: per tick {_pct(ts)}, cos(a^p, exact) mean {c.mean():.4f} p5 {np.percentile(c, 5):.4f}")
+        pb = PrimitivePolicy(model, encoder_bf16=True, encoder_cache=CACHE_TOLERANCES[1])
+        acts, ts = run_episodes(pb, episodes)
+        c = _cos(acts, ref)
+        print(f"  bf16 encoder + cache 10 mm / 5 deg: per tick {_pct(ts)}, cos(a^p, exact) mean {c.mean():.4f} "
+              f"p5 {np.percentile(c, 5):.4f}")
         sa = [s.n_centres for s in model.cfg.pointnet.sa]
         for div in (2, 4):
             centres = tuple(max(1, s // div) for s in sa)

@@ -218,3 +218,16 @@ def test_split_by_object_has_no_object_in_both_sets(tmp_path):
     split = json.loads((tmp_path / "run" / "split.json").read_text())
     assert len(split["val_objects"]) == 2 and not set(split["val_objects"]) & set(split["train_objects"])
     assert split["train_grasps"] == 40 and len(res.val_losses) == 1
+
+
+def test_policy_bf16_encoder_is_close():
+    torch.manual_seed(0)
+    model = ScoreNet(TINY_RELEASED).eval()
+    ds = make_dataset(2, 8, seed=1)
+    exact = PrimitivePolicy(model)(ds.joints[:3], ds.clouds[0], ds.wrist_pos[:3], ds.wrist_quat[:3])
+    pol = PrimitivePolicy(model, encoder_bf16=True)
+    for a in (pol(ds.joints[:3], ds.clouds[0], ds.wrist_pos[:3], ds.wrist_quat[:3]),
+              np.concatenate([pol(ds.joints[i], ds.clouds[0], ds.wrist_pos[i], ds.wrist_quat[i]) for i in range(3)])):
+        cos = np.sum(a * exact, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(exact, axis=1)
+        assert a.shape == (3, 18) and np.all(cos > 0.99), cos
+    assert next(model.encoder.parameters()).dtype == torch.float32  # the model itself is untouched

@@ -18,6 +18,7 @@ object encoding between ticks (``encoder_cache``). Latencies: bench/bench_score.
 
 from __future__ import annotations
 
+import copy
 import warnings
 
 import numpy as np
@@ -84,14 +85,18 @@ class _Encode(nn.Module):
     """Wrist-frame projection + PointNet++ on pre-grouped points -> the trunk's condition biases
     (see :class:`_Trunk`); traced at batch 1."""
 
-    def __init__(self, model: ScoreNet, trunk: "_Trunk"):
+    def __init__(self, model: ScoreNet, trunk: "_Trunk", bf16: bool = False):
         super().__init__()
-        self.model = model
+        self.encoder = copy.deepcopy(model.encoder).to(torch.bfloat16) if bf16 else model.encoder
+        self.bf16 = bf16
         self.trunk = trunk
 
     def forward(self, pts, pos, quat, centres: list[torch.Tensor], neighbours: list[torch.Tensor]):
         groups = Groups(pts.new_zeros(0, dtype=torch.long), centres, neighbours)
-        cond = self.model.encoder.forward_subsampled(project_to_wrist(pts, pos, quat), groups)
+        p = project_to_wrist(pts, pos, quat)
+        if self.bf16:
+            p = p.to(torch.bfloat16)
+        cond = self.encoder.forward_subsampled(p, groups).float()
         return self.trunk.condition_biases(cond)
 
 
@@ -175,14 +180,15 @@ class PrimitivePolicy:
     is the same; only the joint branch and trunk run then. The object cloud is fixed per episode in W
     but moves in the wrist frame, so this is an approximation whose cost bench/bench_score.py
     measures (cosine of a^p with and without the cache along wrist trajectories). ``hits``/``misses``
-    count its use.
+    count its use. ``encoder_bf16=True`` runs the PointNet++ encoder in bfloat16 (about 2x faster on
+    CPUs with AMX/AVX-512 bf16; the trunk stays fp32, where bf16 GEMVs were slower); also approximate.
 
     The traces freeze the weights: build a new PrimitivePolicy after loading or training a model.
     ``jit=False`` (or a failed trace, with a warning) runs the same computation eagerly.
     """
 
     def __init__(self, model: ScoreNet, t: float = PRIMITIVE_T, jit: bool = True,
-                 encoder_cache: tuple[float, float] | None = None):
+                 encoder_cache: tuple[float, float] | None = None, encoder_bf16: bool = False):
         self.model = model.eval()
         self.t = float(t)
         self.jit = jit
@@ -194,7 +200,7 @@ class PrimitivePolicy:
         self.encoder_cache = encoder_cache
         with torch.no_grad():
             self._trunk = _Trunk(self.model, self.t).to(model.device).eval()
-        self._encode = _Encode(self.model, self._trunk).eval()
+        self._encode = _Encode(self.model, self._trunk, bf16=encoder_bf16).eval()
         self._traced: dict[str, torch.jit.ScriptModule] = {}
         self._cache: tuple | None = None   # (PreparedCloud, pos (3,), quat (4,), biases)
         self.hits = self.misses = 0
