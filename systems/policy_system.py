@@ -5,6 +5,9 @@ Scripted closers, the GraspGF primitive and the residual policy are plain Python
 observation ports; a policy that consumes the primitive action (it has a ``primitive`` attribute,
 a :class:`graspgf_drake.score.primitive.PrimitivePolicy`) also gets a ``primitive_action`` input,
 fed by a :class:`GraspGFPrimitive` system (a^p as an output port, the seam of the residual policy).
+A policy with an ``observation_filter`` attribute (a callable ``Observation -> Observation``, e.g.
+:class:`graspgf_drake.evaluation.noise.WristNoise`) has it applied in both systems, so a^p and the
+policy see the same perturbed observation.
 :func:`add_policy` builds that pair and connects the observation ports, so the task Diagram and the
 deployment Diagram wire policies the same way.
 
@@ -52,6 +55,7 @@ class ObservationSystem(LeafSystem):
         self.DeclareVectorInputPort("wrist_pose", 7)
         self.DeclareVectorInputPort("wrist_history", 7 * HISTORY)
         self._cloud = self.DeclareAbstractParameter(Value(np.zeros((CLOUD_POINTS, 3))))
+        self.observation_filter = None  # Observation -> Observation (e.g. wrist pose noise), or None
 
     def set_cloud(self, context, cloud_W: np.ndarray) -> None:
         context.get_mutable_abstract_parameter(self._cloud).set_value(np.asarray(cloud_W, dtype=float))
@@ -59,8 +63,9 @@ class ObservationSystem(LeafSystem):
     def observation(self, context) -> Observation:
         ev = lambda name: self.GetInputPort(name).Eval(context)  # noqa: E731
         step = int(round(context.get_time() / self.policy_dt))
-        return make_observation(ev("finger_state"), ev("finger_targets"), ev("wrist_pose"), ev("wrist_history"),
-                                context.get_abstract_parameter(self._cloud).get_value(), step)
+        obs = make_observation(ev("finger_state"), ev("finger_targets"), ev("wrist_pose"), ev("wrist_history"),
+                               context.get_abstract_parameter(self._cloud).get_value(), step)
+        return obs if self.observation_filter is None else self.observation_filter(obs)
 
 
 class GraspGFPrimitive(ObservationSystem):
@@ -127,6 +132,7 @@ def add_policy(builder: DiagramBuilder, policy: FingerPolicy, policy_dt: float,
         builder.Connect(prim.GetOutputPort("primitive_action"), ps.GetInputPort("primitive_action"))
     wiring = PolicyWiring(ps, prim)
     for system in wiring.observation_systems:
+        system.observation_filter = getattr(policy, "observation_filter", None)
         for name in OBSERVATION_PORTS:
             builder.Connect(sources[name], system.GetInputPort(name))
     return wiring

@@ -1,0 +1,551 @@
+"""Evaluate finger policies over object splits and seeds, as in the paper, and write the report.
+
+    python -m graspgf_drake.evaluate --policies scripted primitive primitive:nocoll primitive_timed \
+        --splits seen_unseen unseen_category --seeds 0 1 2 3 4 --out out/eval --report docs/results.md
+    python -m graspgf_drake.evaluate --policies residual --checkpoint residual=out/residual/best.zip \
+        --splits unseen_category --seeds 0 --noise 0 2 5 --out out/eval_noise
+    python -m graspgf_drake.evaluate --out out/eval --report-only          # rebuild the report
+
+Protocol (paper, appendix "Evaluations"): per seed every object of a split is visited ``--rounds``
+times, round r with the object's grasp r mod n as the target; test trajectory patterns without
+mixing noise; each episode's placement, yaw and trajectory come from (seed, split, object, round)
+only, so every method sees the same episodes at the same seed. Methods: any policy name registered
+in ``systems.policies``; ``NAME:nocoll`` switches hand-object collision off until the lift test
+(the paper's "a^p w/o coll"); ``--noise`` adds wrist observation noise levels (deg and cm).
+
+Splits: ``train``, ``seen_unseen``, ``unseen_category`` read ``datasets/grasps/<split>.npz`` unless
+``--grasps SPLIT=PATH`` says otherwise (any name works with a path: ``--grasps demo=data/grasps/demo.npz
+--splits demo``); ``--folder DIR`` adds the meshes of DIR as the split ``folder``.
+
+Rollouts run in ``--workers`` processes (default: all cores), each keeping one Diagram per object
+and method. Every finished episode is appended to ``OUT/episodes.jsonl`` at once (one fsync'ed line),
+so a killed run, started again with the same command, continues where it stopped and never repeats
+or loses an episode. The report (Markdown, CSV, PNG figures) is written at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import queue
+import shlex
+import subprocess
+import sys
+import time
+import traceback
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+from graspgf_drake.evaluation.plan import NOISE_LEVELS, SPLITS, EpisodeKey, Method, RoundSampler, noise_entropy, plan
+from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_CHECKPOINT = Path("checkpoints/graspgf_primitive.pt")
+NO_CHECKPOINT = {"scripted"}  # policies that need no checkpoint file
+FOLDER_SPLIT = "folder"
+
+
+class EvalError(Exception):
+    """A setting that stops the evaluation before it starts (one line, exit 1)."""
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def registered_policies() -> list[str]:
+    from systems.policies import POLICIES
+    return list(POLICIES)
+
+
+# --- one process's episodes ----------------------------------------------------------------------
+class EpisodeRunner:
+    """Runs episodes by key; keeps up to ``max_cached`` Diagrams, one per (method, object)."""
+
+    def __init__(self, datasets: dict, scenario_path, cache_dir: str, folders: list[str], checkpoints: dict,
+                 close_steps: int, max_cached: int = 6):
+        from graspgf_drake.objects import ObjectLibrary
+        from graspgf_drake.scenario import load_scenario
+
+        self.scenario = load_scenario(scenario_path)
+        self.lib = ObjectLibrary(cache_dir=cache_dir, folders=folders)
+        self.datasets = datasets
+        self.checkpoints = checkpoints
+        self.close_steps = close_steps
+        self.samplers: dict[str, RoundSampler] = {}
+        self._episodes: OrderedDict = OrderedDict()
+        self.max_cached = max_cached
+
+    def sampler(self, split: str) -> RoundSampler:
+        if split not in self.samplers:
+            ds = self.datasets[split]
+            names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+            self.samplers[split] = RoundSampler(ds, _LazyObjects(self.lib, names), pattern_split="test", mix=False,
+                                                task=self.scenario.task)
+        return self.samplers[split]
+
+    def make_policy(self, method: Method):
+        from systems.policies import make_policy
+        from graspgf_drake.evaluation.noise import WithObservationFilter, WristNoise
+
+        policy = make_policy(method.policy, self.checkpoints.get(method.policy), self.close_steps, task=self.scenario.task)
+        noise = None
+        if method.noise:
+            noise = WristNoise(method.noise, method.noise, horizon=self.scenario.task.horizon)
+            policy = WithObservationFilter(policy, noise)
+        return policy, noise
+
+    def episode(self, method: Method, name: str, meshcat=None):
+        from systems.episode import GraspEpisode
+
+        if meshcat is not None:
+            policy, noise = self.make_policy(method)
+            return GraspEpisode(self.scenario, self.lib.get(name), policy=policy, meshcat=meshcat), noise
+        key = (method.label, name)
+        if key in self._episodes:
+            self._episodes.move_to_end(key)
+        else:
+            policy, noise = self.make_policy(method)
+            self._episodes[key] = (GraspEpisode(self.scenario, self.lib.get(name), policy=policy), noise)
+            while len(self._episodes) > self.max_cached:
+                self._episodes.popitem(last=False)
+        return self._episodes[key]
+
+    def spec(self, key: EpisodeKey):
+        return self.sampler(key.split).episode(key.seed, key.split, key.object, key.round)
+
+    def run(self, key: EpisodeKey, meshcat=None) -> dict:
+        method = Method.parse(key.method)
+        rec = {"method": key.method, "split": key.split, "seed": key.seed, "object": key.object, "round": key.round,
+               "policy": method.policy, "collision": method.collision, "noise": method.noise}
+        t0 = time.perf_counter()
+        try:
+            grasp, spec = self.spec(key)
+            rec["grasp"] = grasp
+            ep, noise = self.episode(method, key.object, meshcat)
+            if noise is not None:
+                noise.reseed(noise_entropy(key.seed, key.split, key.object, key.round))
+            if meshcat is not None:
+                from systems.visualization import frame_grasp
+                sc = self.scenario
+                frame_grasp(meshcat, spec.object_pose, spec.trajectory,
+                            avoid=np.asarray(sc.arm_base_pose[:3]) if sc.variant == "ur10e" else None)
+                meshcat.StartRecording()
+            ep.reset(spec)
+            r = ep.run(collision_during_approach=method.collision)
+            if meshcat is not None:
+                meshcat.StopRecording()
+                meshcat.PublishRecording()
+            rec.update(r.summary())
+            rec["success"] = bool(r.success)
+        except Exception as e:  # noqa: BLE001 - a failed simulation is a failed episode, recorded with why
+            rec.update(success=False, error=f"{type(e).__name__}: {e}".splitlines()[0][:300],
+                       traceback=traceback.format_exc()[-2000:])
+        rec["wall_s"] = time.perf_counter() - t0
+        return rec
+
+
+class _LazyObjects(dict):
+    """name -> ObjectAsset, built (or read from the cache) on first access."""
+
+    def __init__(self, lib, names):
+        super().__init__({n: None for n in names})
+        self._lib = lib
+
+    def __getitem__(self, name):
+        return self._lib.get(name)
+
+
+def _worker_main(init: dict, tasks, results, parent: int) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    runner = EpisodeRunner(**init)
+    while True:
+        if os.getppid() != parent:  # the evaluation was killed: stop, its results file is the truth
+            return
+        try:
+            group = tasks.get(timeout=1.0)
+        except queue.Empty:
+            continue
+        if group is None:
+            return
+        for key in group:
+            rec = runner.run(key)
+            rec["worker"] = os.getpid()
+            if os.getppid() != parent:
+                return
+            results.put(rec)
+
+
+# --- the whole evaluation ------------------------------------------------------------------------
+def run_episodes(pending: list[EpisodeKey], init: dict, store: ResultStore, workers: int, total: int,
+                 progress: bool = True) -> tuple[int, float]:
+    """Run ``pending`` episodes, appending each record to ``store`` as it arrives."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, initial=total - len(pending), desc="episodes", unit="ep", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    done = 0
+    try:
+        if workers <= 1 or len(pending) <= 1:
+            runner = EpisodeRunner(**init)
+            for key in pending:
+                store.append(runner.run(key))
+                done += 1
+                bar.update(1)
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            tasks, results = ctx.Queue(), ctx.Queue()
+            groups: OrderedDict = OrderedDict()
+            for k in pending:
+                groups.setdefault((k.method, k.split, k.object), []).append(k)
+            for g in groups.values():
+                tasks.put(g)
+            n = min(workers, len(groups))
+            for _ in range(n):
+                tasks.put(None)
+            procs = [ctx.Process(target=_worker_main, args=(init, tasks, results, os.getpid()), daemon=True)
+                     for _ in range(n)]
+            for p in procs:
+                p.start()
+            try:
+                while done < len(pending):
+                    try:
+                        rec = results.get(timeout=5.0)
+                    except queue.Empty:
+                        if not any(p.is_alive() for p in procs):
+                            codes = sorted({p.exitcode for p in procs})
+                            raise RuntimeError(f"all {n} evaluation workers exited (exit codes {codes}) with "
+                                               f"{len(pending) - done} episodes left; rerun to continue") from None
+                        continue
+                    store.append(rec)
+                    done += 1
+                    bar.update(1)
+                    if rec.get("error"):
+                        bar.write(f"{EpisodeKey.from_record(rec).id}: {rec['error']}")
+            finally:
+                for p in procs:
+                    if p.is_alive():
+                        p.terminate()
+                for p in procs:
+                    p.join(timeout=10)
+    finally:
+        bar.close()
+    return done, time.perf_counter() - t0
+
+
+def _git_commit() -> str:
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "graspgf_drake",
+                                "systems", "scenarios", "checkpoints"], cwd=REPO, capture_output=True,
+                               text=True).stdout.strip()
+        return head + (" (with uncommitted changes to the code)" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+
+
+def _parse_pairs(items: list[str], what: str) -> dict[str, str]:
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise EvalError(f"{what} {it!r}: expected NAME=PATH")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _load_split(name: str, path: Path):
+    from graspgf_drake.grasps import dataset as dsio
+
+    if not path.is_file():
+        hint = ("run bench/synthesis_campaign.sh or python -m graspgf_drake.grasps.synthesize --split "
+                f"{name} --out {path}" if name in SPLITS else f"pass --grasps {name}=PATH")
+        raise EvalError(f"split {name}: no grasp file {path} ({hint})")
+    data = path.read_bytes()  # one read: the file may be replaced (atomically) by a running synthesis
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / "grasps.npz"
+        copy.write_bytes(data)
+        try:
+            ds = dsio.load(copy)
+        except dsio.DatasetError as e:
+            raise EvalError(f"split {name}: {str(e).replace(str(copy), str(path))}") from None
+    return ds, hashlib.sha256(data).hexdigest()
+
+
+def _folder_grasps(folder: Path, names: list[str], out: Path, cache_dir: Path) -> Path:
+    """Synthesise and verify grasps of the folder's meshes, if the synthesis API can resolve them."""
+    import inspect
+
+    from graspgf_drake.grasps import synthesize
+
+    params = inspect.signature(synthesize.run).parameters
+    if "folders" not in params:
+        raise EvalError(f"--folder {folder}: this checkout's grasp synthesis cannot resolve folder meshes yet "
+                        "(graspgf_drake.grasps.synthesize.run has no 'folders' argument); synthesise its grasps "
+                        "elsewhere and pass them with --folder-grasps FILE")
+    path = out / "folder_grasps.npz"
+    synthesize.run(names, path, cache_dir, synthesize.SynthesisSettings(), folders=[folder])
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m graspgf_drake.evaluate", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--policies", nargs="+", default=["scripted", "primitive_timed"], metavar="METHOD",
+                    help="policy names from systems.policies, optionally NAME:nocoll (collision off until the lift)")
+    ap.add_argument("--splits", nargs="+", default=list(SPLITS), metavar="SPLIT")
+    ap.add_argument("--grasps", nargs="*", default=[], metavar="SPLIT=PATH",
+                    help="grasp file of a split (default datasets/grasps/SPLIT.npz)")
+    ap.add_argument("--objects", type=int, default=None, help="only the first N objects of each split's file")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    ap.add_argument("--rounds", type=int, default=5, help="visits of each object per seed (grasp r mod n)")
+    ap.add_argument("--noise", nargs="+", type=float, default=[0.0], metavar="LEVEL",
+                    help=f"wrist observation noise levels, deg and cm (the paper's: {' '.join(f'{x:g}' for x in NOISE_LEVELS)})")
+    ap.add_argument("--noise-policies", nargs="+", default=None, metavar="METHOD",
+                    help="the methods run at the noise levels > 0 (default: all of --policies)")
+    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="[POLICY=]PATH",
+                    help=f"checkpoint of the policies (PATH) or of one policy (POLICY=PATH); default {DEFAULT_CHECKPOINT}")
+    ap.add_argument("--close-steps", type=int, default=25, help="scripted / primitive_timed: act over the last K ticks")
+    ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
+    ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
+    ap.add_argument("--folder", type=Path, default=None, help="a folder of meshes evaluated as the split 'folder'")
+    ap.add_argument("--folder-grasps", type=Path, default=None,
+                    help="verified grasps of the --folder meshes (default: synthesise them)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="rollout processes")
+    ap.add_argument("--out", type=Path, default=Path("out/eval"), help="results file, CSVs and figures")
+    ap.add_argument("--report", type=Path, default=None, help="the Markdown report (default OUT/results.md)")
+    ap.add_argument("--report-only", action="store_true", help="rewrite the report from OUT's results, run nothing")
+    ap.add_argument("--training-logs", nargs="*", default=[], metavar="[LABEL=]CSV", help="training curves to plot")
+    ap.add_argument("--html", type=Path, default=None, help="write Meshcat replays (a success and a failure per method)")
+    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    return ap
+
+
+def _report(args, out: Path, meta: dict, replays: list[Path]) -> Path:
+    from graspgf_drake.evaluation.report import write_report
+
+    records = load_records(out / "episodes.jsonl")
+    header = [f"Generated by `{meta['command']}`", "",
+              f"- git commit: `{meta['commit']}`",
+              f"- date (UTC): {time.strftime('%Y-%m-%d %H:%M', time.gmtime())}"]
+    for pol, (path, digest) in sorted(meta.get("checkpoints", {}).items()):
+        header.append(f"- checkpoint of `{pol}`: `{path}` sha256 `{digest}`")
+    for split, (path, digest) in sorted(meta.get("grasps", {}).items()):
+        header.append(f"- grasps of `{split}`: `{path}` sha256 `{digest}`")
+    s = meta.get("settings", {})
+    header.append(f"- settings: seeds {s.get('seeds')}, rounds {s.get('rounds')}, objects per split "
+                  f"{s.get('objects') or 'all'}, test trajectory patterns, scenario `{s.get('scenario') or 'default'}`, "
+                  f"close steps {s.get('close_steps')}")
+    for inv in meta.get("invocations", []):
+        if inv.get("episodes"):
+            header.append(f"- rollouts: {inv['episodes']} episodes in {inv['wall_s']:.0f} s with {inv['workers']} "
+                          f"worker(s) = {inv['episodes'] / inv['wall_s']:.2f} episodes/s ({inv['machine']})")
+    n_err = sum(bool(r.get("error")) for r in records)
+    header.append(f"- episodes in the results file: {len(records)}" + (f" ({n_err} failed to simulate, counted as "
+                                                                        "failures)" if n_err else ""))
+    logs = {}
+    for item in args.training_logs:
+        label, _, path = item.rpartition("=")
+        p = Path(path)
+        if not p.is_file():
+            raise EvalError(f"--training-logs {item}: no such file")
+        logs[label or p.parent.name or p.stem] = p
+    return write_report(records, out, args.report, header=header, training_logs=logs, replays=replays,
+                        rounds=s.get("rounds"))
+
+
+def _replays(args, runner_init: dict, store: ResultStore, methods: list[Method]) -> list[Path]:
+    from systems.visualization import MeshcatView
+
+    runner = EpisodeRunner(**runner_init)
+    args.html.mkdir(parents=True, exist_ok=True)
+    view = MeshcatView.create()
+    written = []
+    recs = sorted(store.records.values(), key=lambda r: EpisodeKey.from_record(r))
+    for m in methods:
+        for outcome in (True, False):
+            r = next((r for r in recs if r["method"] == m.label and bool(r["success"]) == outcome
+                      and not r.get("error")), None)
+            if r is None:
+                continue
+            key = EpisodeKey.from_record(r)
+            view.Delete()
+            view.DeleteRecording()
+            rec = runner.run(key, meshcat=view)
+            tag = "success" if outcome else "failure"
+            same = "" if bool(rec["success"]) == outcome else "_rerun-differs"
+            path = args.html / f"{m.label.replace(':', '_')}_{tag}_{key.split}_{key.object}_s{key.seed}r{key.round}{same}.html"
+            path.write_text(view.static_html())
+            written.append(path)
+    return written
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    prog = ap.prog
+    ap.error = lambda message: ap.exit(2, f"{prog}: error: {message} (see --help)\n")  # one line
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = ap.parse_args(argv)
+    try:
+        return _main(args, argv)
+    except (EvalError, ResultsError, ValueError, OSError, KeyError) as e:
+        if args.debug:
+            raise
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else e
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 1
+
+
+def _main(args, argv) -> int:
+    out: Path = args.out
+    meta_path = out / "run.json"
+    if args.report_only:
+        if not meta_path.is_file():
+            raise EvalError(f"--report-only: {meta_path} does not exist (no evaluation in {out})")
+        meta = json.loads(meta_path.read_text())
+        md = _report(args, out, meta, sorted(Path(p) for p in meta.get("replays", [])))
+        print(f"report written to {md}")
+        return 0
+    for name, v in (("--rounds", args.rounds), ("--workers", args.workers), ("--close-steps", args.close_steps)):
+        if v < 1:
+            raise EvalError(f"{name} {v}: must be >= 1")
+    if args.objects is not None and args.objects < 1:
+        raise EvalError(f"--objects {args.objects}: must be >= 1")
+    if any(x < 0 for x in args.noise):
+        raise EvalError(f"--noise {args.noise}: levels must be >= 0")
+
+    # methods and their checkpoints (checked here: a missing file is one line, before any rollout)
+    known = registered_policies()
+    base = [Method.parse(t) for t in args.policies]
+    for m in base:
+        if m.policy not in known:
+            raise EvalError(f"unknown policy {m.policy!r}; registered in systems.policies: {', '.join(known)}")
+    noisy = [Method.parse(t) for t in (args.noise_policies or args.policies)]
+    methods = list(dict.fromkeys(base + [m.with_noise(x) for x in args.noise if x > 0 for m in noisy]))
+    ck_default, ck = DEFAULT_CHECKPOINT, {}
+    for item in args.checkpoint:
+        pol, sep, path = item.rpartition("=")
+        if sep:
+            ck[pol] = Path(path)
+        else:
+            ck_default = Path(path)
+    checkpoints = {}
+    for pol in sorted({m.policy for m in methods} - NO_CHECKPOINT):
+        path = ck.get(pol, ck_default)
+        if not path.is_file():
+            raise EvalError(f"policy {pol}: checkpoint {path} does not exist (pass --checkpoint {pol}=PATH)")
+        checkpoints[pol] = path
+
+    # splits: grasp files (one read each, hashed) and their objects
+    from graspgf_drake.objects import ObjectLibrary
+
+    files = {k: Path(v) for k, v in _parse_pairs(args.grasps, "--grasps").items()}
+    splits = list(dict.fromkeys(args.splits))
+    folders = []
+    if args.folder is not None:
+        from graspgf_drake.objects.library import folder_specs
+
+        if not args.folder.is_dir():
+            raise EvalError(f"--folder {args.folder}: not a directory")
+        folders = [str(args.folder)]
+        fnames = [s.name for s in folder_specs(args.folder)]
+        if not fnames:
+            raise EvalError(f"--folder {args.folder}: no OBJ/STL/PLY meshes in it")
+        lib = ObjectLibrary(cache_dir=args.cache_dir, folders=folders)
+        for n in fnames:
+            lib.get(n)  # build (convex decomposition) once, before the workers start
+        files[FOLDER_SPLIT] = args.folder_grasps or _folder_grasps(args.folder, fnames, out, args.cache_dir)
+        splits.append(FOLDER_SPLIT)
+    datasets, objects, grasp_meta = {}, {}, {}
+    for split in splits:
+        path = files.get(split, REPO / "datasets" / "grasps" / f"{split}.npz")
+        ds, digest = _load_split(split, path)
+        names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+        if not names:
+            raise EvalError(f"split {split}: {path} has no grasps")
+        datasets[split], objects[split] = ds, names[: args.objects]
+        grasp_meta[split] = (str(path), digest)
+    lib = ObjectLibrary(cache_dir=args.cache_dir, folders=folders)
+    all_known = set(lib.all_names())
+    for split, names in objects.items():
+        unknown = sorted(set(names) - all_known)
+        if unknown:
+            raise EvalError(f"split {split}: {grasp_meta[split][0]} names objects the library does not have: "
+                            f"{', '.join(unknown[:5])}{' ...' if len(unknown) > 5 else ''}")
+
+    # the run's fingerprint: resuming with other data, checkpoints or settings would mix results
+    ck_meta = {p: (str(path), sha256(path)) for p, path in checkpoints.items()}
+    settings = {"seeds": args.seeds, "rounds": args.rounds, "objects": args.objects, "close_steps": args.close_steps,
+                "scenario": str(args.scenario) if args.scenario else None}
+    old = json.loads(meta_path.read_text()) if meta_path.is_file() else None
+    if old is not None:
+        for what, new_d in (("grasps", grasp_meta), ("checkpoints", ck_meta)):
+            for k, (p, d) in new_d.items():
+                if k in old.get(what, {}) and old[what][k][1] != d:
+                    raise EvalError(f"{out}: its results were made with another {'grasp file' if what == 'grasps' else 'checkpoint'} "
+                                    f"for {k} (sha256 {old[what][k][1][:12]}, now {d[:12]}); use another --out or delete {out}")
+        for k in ("rounds", "close_steps", "scenario"):
+            if old.get("settings", {}).get(k) != settings[k]:
+                raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
+                                f"{settings[k]!r}; use another --out or delete {out}")
+    # build (or read) every object once here, so workers do not race on the object cache
+    for names in objects.values():
+        for n in names:
+            lib.get(n)
+    meta = old or {"invocations": []}
+    meta.update(command="python -m graspgf_drake.evaluate " + shlex.join(argv), commit=_git_commit(),
+                settings=settings)
+    meta.setdefault("grasps", {}).update(grasp_meta)
+    meta.setdefault("checkpoints", {}).update(ck_meta)
+    out.mkdir(parents=True, exist_ok=True)
+
+    keys = plan(methods, objects, args.seeds, args.rounds)
+    init = {"datasets": datasets, "scenario_path": args.scenario, "cache_dir": str(args.cache_dir),
+            "folders": folders, "checkpoints": {p: str(v) for p, v in checkpoints.items()},
+            "close_steps": args.close_steps}
+    with ResultStore(out / "episodes.jsonl") as store:
+        if store.torn_bytes:
+            print(f"{out / 'episodes.jsonl'}: cut off a torn last line ({store.torn_bytes} bytes) of a killed run",
+                  file=sys.stderr)
+        pending = [k for k in keys if k not in store]
+        print(f"{len(keys)} episodes ({len(methods)} methods x {len(objects)} splits x {len(args.seeds)} seeds x "
+              f"objects x {args.rounds} rounds): {len(keys) - len(pending)} done, {len(pending)} to run on "
+              f"{args.workers} worker(s)", file=sys.stderr)
+        t_start = time.time()
+        done, wall = run_episodes(pending, init, store, args.workers, len(keys), progress=not args.no_progress)
+        meta["invocations"].append({"episodes": done, "wall_s": wall, "workers": args.workers, "started": t_start,
+                                    "machine": f"{os.cpu_count()} cores"})
+        from graspgf_drake.atomic_file import atomic_write_text
+        atomic_write_text(meta_path, json.dumps(meta, indent=1))
+        replays = []
+        if args.html:
+            replays = _replays(args, init, store, [m for m in methods if not m.noise])
+            meta["replays"] = [str(p) for p in replays]
+            atomic_write_text(meta_path, json.dumps(meta, indent=1))
+    if done:
+        print(f"{done} episodes in {wall:.0f} s with {args.workers} worker(s): {done / wall:.2f} episodes/s",
+              file=sys.stderr)
+    md = _report(args, out, meta, replays)
+    print(f"report written to {md}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

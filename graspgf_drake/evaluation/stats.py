@@ -1,0 +1,106 @@
+"""Statistics of episode records: per-seed means, mean +- std over seeds, Wilson intervals, intent."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion; (nan, nan) for n = 0."""
+    if n <= 0:
+        return float("nan"), float("nan")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _num(v) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    a = np.array([v for v in values if np.isfinite(v)], float)
+    if not len(a):
+        return float("nan"), float("nan")
+    return float(a.mean()), float(a.std())
+
+
+@dataclass
+class Cell:
+    """One method on one split: per-seed means, then mean and std over seeds; pooled success."""
+
+    method: str
+    split: str
+    seeds: int
+    episodes: int
+    successes: int
+    errors: int
+    success: tuple[float, float]       # mean, std over seeds (fraction)
+    wilson: tuple[float, float]        # 95 % interval of the pooled success
+    posture: tuple[float, float]       # rad
+    translation_cm: tuple[float, float]
+    rotation: tuple[float, float]
+
+    def row(self) -> dict:
+        return {"method": self.method, "split": self.split, "seeds": self.seeds, "episodes": self.episodes,
+                "successes": self.successes, "errors": self.errors,
+                "success_mean": self.success[0], "success_std": self.success[1],
+                "wilson_low": self.wilson[0], "wilson_high": self.wilson[1],
+                "posture_mean": self.posture[0], "posture_std": self.posture[1],
+                "translation_cm_mean": self.translation_cm[0], "translation_cm_std": self.translation_cm[1],
+                "rotation_mean": self.rotation[0], "rotation_std": self.rotation[1]}
+
+
+def cells(records: list[dict]) -> dict[tuple[str, str], Cell]:
+    """(method, split) -> Cell."""
+    by: dict[tuple[str, str], dict[int, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for r in records:
+        by[(r["method"], r["split"])][int(r["seed"])].append(r)
+    out = {}
+    for (method, split), seeds in sorted(by.items()):
+        per = {k: [] for k in ("success", "posture", "translation_cm", "rotation")}
+        for rs in seeds.values():
+            for k in per:
+                vals = [float(bool(r["success"])) if k == "success" else _num(r.get(k)) for r in rs]
+                per[k].append(_mean_std(vals)[0])
+        allr = [r for rs in seeds.values() for r in rs]
+        k = sum(bool(r["success"]) for r in allr)
+        out[(method, split)] = Cell(method, split, len(seeds), len(allr), k, sum(bool(r.get("error")) for r in allr),
+                                    _mean_std(per["success"]), wilson_interval(k, len(allr)),
+                                    _mean_std(per["posture"]), _mean_std(per["translation_cm"]),
+                                    _mean_std(per["rotation"]))
+    return out
+
+
+def intent_shares(records: list[dict], rounds: int | None = None) -> dict[tuple[str, str], dict]:
+    """(method, split) -> per-object success counts out of ``rounds`` visits per seed.
+
+    Returns ``{"rounds": R, "all": [share of objects with k/R successes, k = 0..R], "grasped":
+    [share among objects grasped at least once, k = 1..R] (the paper's table: its shares sum to
+    100 % over 1/5..5/5)}``, each averaged over seeds. Objects visited fewer than R times in a seed
+    (an unfinished run) are left out."""
+    by: dict[tuple[str, str], dict[int, dict[str, list[bool]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    for r in records:
+        by[(r["method"], r["split"])][int(r["seed"])][r["object"]].append(bool(r["success"]))
+    out = {}
+    for key, seeds in sorted(by.items()):
+        R = rounds or max(len(v) for objs in seeds.values() for v in objs.values())
+        all_, grasped = [], []
+        for objs in seeds.values():
+            counts = np.array([sum(v) for v in objs.values() if len(v) == R], int)
+            if not len(counts):
+                continue
+            hist = np.bincount(counts, minlength=R + 1)[: R + 1]
+            all_.append(hist / hist.sum())
+            g = hist[1:]
+            grasped.append(g / g.sum() if g.sum() else np.full(R, np.nan))
+        if all_:
+            out[key] = {"rounds": R, "all": np.nanmean(all_, axis=0).tolist(),
+                        "grasped": np.nanmean(grasped, axis=0).tolist() if not np.all(np.isnan(grasped)) else [float("nan")] * R}
+    return out
