@@ -1,0 +1,258 @@
+"""The evaluation command: metrics on hand-built cases, the episode plan, observation noise, the
+results file, the report writer on a tiny run, clear errors, and resuming a killed evaluation."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graspgf_drake.evaluation import paper
+from graspgf_drake.evaluation.noise import WristNoise
+from graspgf_drake.evaluation.plan import EpisodeKey, Method, plan
+from graspgf_drake.evaluation.stats import cells, intent_shares, wilson_interval
+from graspgf_drake.evaluation.store import ResultStore, load_records
+from graspgf_drake.task import metrics
+from graspgf_drake.task.config import LiftTest
+from graspgf_drake.task.observation import HISTORY, Observation
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _pose(xyz, axis=(0, 0, 1), angle=0.0):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    return np.r_[xyz, np.cos(angle / 2), np.sin(angle / 2) * axis]
+
+
+# --- metrics on hand-built cases -------------------------------------------------------------------
+def test_translation_and_rotation_of_known_motions():
+    start = _pose([0.1, 0.2, 0.05])
+    assert metrics.object_translation_cm(start, _pose([0.13, 0.24, 0.05])) == pytest.approx(5.0)
+    assert metrics.object_rotation(start, _pose([0.1, 0.2, 0.05], (0, 0, 1), np.pi / 2)) == pytest.approx(1.0)
+    assert metrics.object_rotation(start, _pose([0, 0, 0], (0, 0, 1), np.pi / 3)) == pytest.approx(0.5)
+    # a turn about the object's own x axis leaves its x axis where it was: 0 (the paper's measure)
+    assert metrics.object_rotation(start, _pose([0, 0, 0], (1, 0, 0), 1.0)) == pytest.approx(0.0, abs=1e-12)
+    assert metrics.object_rotation(start, _pose([0, 0, 0], (0, 1, 0), np.pi)) == pytest.approx(2.0)
+
+
+def test_posture_distance_and_lift_rule():
+    goal = np.zeros(18)
+    final = np.zeros(18)
+    final[[0, 5]] = [0.3, 0.4]
+    assert metrics.posture_distance(final, goal) == pytest.approx(0.5)
+    assert np.isnan(metrics.posture_distance(final, None))
+    lift = LiftTest()
+    assert metrics.lift_success(0.15, 0.01, lift)
+    assert not metrics.lift_success(0.05, 0.01, lift)      # did not rise enough
+    assert not metrics.lift_success(0.15, 0.08, lift)      # slipped in the hand
+
+
+# --- plan, statistics, noise, results file ----------------------------------------------------------
+def test_method_labels_round_trip():
+    for text in ("primitive", "primitive:nocoll", "residual@noise2", "ppo_goal:nocoll@noise5"):
+        assert Method.parse(text).label == text
+    assert not Method.parse("primitive:nocoll").collision
+    with pytest.raises(ValueError, match="expected NAME"):
+        Method.parse("prim itive")
+
+
+def test_plan_is_every_object_every_round_every_method():
+    keys = plan([Method("a"), Method("b")], {"s1": ["x", "y"], "s2": ["z"]}, seeds=[0, 3], rounds=5)
+    assert len(keys) == 2 * 3 * 2 * 5 == len({k.id for k in keys})
+
+
+def test_round_sampler_uses_grasp_r_mod_n_and_depends_on_the_key_only(object_cache):
+    from graspgf_drake.evaluation.plan import RoundSampler
+    from graspgf_drake.grasps.dataset import GraspDataset
+    from graspgf_drake.objects import ObjectLibrary
+    from graspgf_drake.poses import object_rest_pose
+
+    obj = ObjectLibrary(cache_dir=object_cache).get("cylinder_002")
+    n = 3
+    ds = GraspDataset(np.zeros((n, 18)) + np.arange(n)[:, None] * 0.1, np.tile([0.0, -0.12, 0.05], (n, 1)),
+                      np.tile([1.0, 0, 0, 0], (n, 1)), np.zeros(n, int), np.array([obj.name]),
+                      object_rest_pose(obj)[None], obj.cloud[None])
+    s = RoundSampler(ds, {obj.name: obj}, pattern_split="test", mix=False)
+    grasps = [s.episode(0, "train", obj.name, r)[0] for r in range(7)]
+    assert grasps == [r % n for r in range(7)]
+    _, a = s.episode(4, "train", obj.name, 2)
+    RoundSampler(ds, {obj.name: obj}, pattern_split="test", mix=False).episode(1, "train", obj.name, 0)
+    _, b = RoundSampler(ds, {obj.name: obj}, pattern_split="test", mix=False).episode(4, "train", obj.name, 2)
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    np.testing.assert_array_equal(a.object_pose, b.object_pose)
+    _, c = s.episode(5, "train", obj.name, 2)
+    assert not np.allclose(a.object_pose, c.object_pose)
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(5, 10)
+    assert (lo, hi) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == pytest.approx(1.0)
+    assert all(np.isnan(wilson_interval(0, 0)))
+
+
+def _obs(step=10):
+    hist = np.array([_pose([0.01 * k, 0, 0.2]) for k in range(HISTORY)])
+    return Observation(np.zeros(18), np.zeros(4), np.zeros(18), hist[-1].copy(), hist, np.zeros((1024, 3)), step)
+
+
+def test_wrist_noise_is_bounded_repeatable_and_per_tick():
+    noise = WristNoise(2.0, 2.0)
+    noise.reseed([1, 2, 3])
+    a = noise(_obs())
+    noise.reseed([1, 2, 3])
+    b = noise(_obs())
+    np.testing.assert_array_equal(a.wrist_pose, b.wrist_pose)
+    clean = _obs()
+    dp = np.abs(a.wrist_pose[:3] - clean.wrist_pose[:3])
+    assert np.all(dp <= 0.02 + 1e-12) and np.any(dp > 0)
+    assert np.linalg.norm(a.wrist_pose[3:]) == pytest.approx(1.0)
+    angle = 2 * np.arccos(min(1.0, abs(float(a.wrist_pose[3:] @ clean.wrist_pose[3:]))))
+    assert 0 < angle <= np.sqrt(3) * np.deg2rad(2.0) + 1e-9
+    # the current pose and the newest history entry are the same tick: the same noise
+    np.testing.assert_allclose(a.wrist_history[-1], a.wrist_pose)
+    # a history entry keeps the noise of the tick it was observed at
+    later = noise(_obs(step=11))
+    np.testing.assert_allclose(later.wrist_history[-2] - clean.wrist_history[-2] + clean.wrist_history[-1],
+                               a.wrist_pose, atol=1e-12)
+    np.testing.assert_array_equal(a.joints, clean.joints)  # only the wrist is perturbed
+    zero = WristNoise(0, 0)
+    np.testing.assert_array_equal(zero(clean).wrist_pose, clean.wrist_pose)
+
+
+def _rec(method="scripted", split="train", seed=0, obj="a", rnd=0, success=True, **kw):
+    return {"method": method, "split": split, "seed": seed, "object": obj, "round": rnd, "success": success,
+            "posture": kw.get("posture", 0.5), "translation_cm": kw.get("t", 2.0), "rotation": kw.get("rot", 0.1),
+            **{k: v for k, v in kw.items() if k not in ("posture", "t", "rot")}}
+
+
+def test_results_file_cuts_a_torn_line_and_never_repeats(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    with ResultStore(path) as s:
+        s.append(_rec(rnd=0))
+        s.append(_rec(rnd=0, success=False))  # the same key again: ignored
+        s.append(_rec(rnd=1, posture=float("nan")))
+    with open(path, "ab") as f:
+        f.write(b'{"method": "scripted", "split": "tr')  # a kill in the middle of a write
+    assert len(load_records(path)) == 2
+    with ResultStore(path) as s:
+        assert s.torn_bytes > 0 and len(s) == 2
+        assert EpisodeKey("scripted", "train", 0, "a", 0) in s
+        s.append(_rec(rnd=2))
+    lines = path.read_text().splitlines()
+    assert len(lines) == 3 and all(json.loads(x) for x in lines)
+    assert json.loads(lines[1])["posture"] is None  # NaN written as null
+
+
+def test_cells_and_intent_on_known_records():
+    recs = []
+    # seed 0: object a 5/5, object b 1/5; seed 1: a 3/5, b 0/5
+    for seed, wins in ((0, {"a": 5, "b": 1}), (1, {"a": 3, "b": 0})):
+        for o, k in wins.items():
+            recs += [_rec(seed=seed, obj=o, rnd=r, success=r < k, posture=0.2 * (seed + 1)) for r in range(5)]
+    c = cells(recs)[("scripted", "train")]
+    assert c.episodes == 20 and c.successes == 9 and c.seeds == 2
+    assert c.success == pytest.approx((0.45, 0.15))   # seeds: 6/10 and 3/10
+    assert c.posture == pytest.approx((0.3, 0.1))
+    assert c.wilson == pytest.approx(wilson_interval(9, 20))
+    i = intent_shares(recs)[("scripted", "train")]
+    assert i["rounds"] == 5
+    assert i["all"] == pytest.approx([0.25, 0.25, 0, 0.25, 0, 0.25])
+    assert i["grasped"] == pytest.approx([0.25, 0, 0.5, 0, 0.25])  # seed 0: 1/5, 5/5; seed 1: 3/5 only
+
+
+# --- the report writer on a tiny run ---------------------------------------------------------------
+def test_report_writer_tables_csv_and_figures(tmp_path):
+    from graspgf_drake.evaluation.report import write_report
+
+    rng = np.random.default_rng(0)
+    recs = []
+    for m in ("residual", "primitive", "primitive:nocoll", "residual@noise2", "residual@noise5"):
+        for split in ("seen_unseen", "unseen_category"):
+            for seed in (0, 1):
+                for o in ("x", "y"):
+                    recs += [_rec(m, split, seed, o, r, bool(rng.random() < 0.5)) for r in range(5)]
+    log = tmp_path / "progress.csv"
+    log.write_text("time/total_timesteps,rollout/success_rate,rollout/ep_rew_mean\n0,0.1,0.2\n1000,0.3,0.5\n2000,,0.6\n")
+    md = write_report(recs, tmp_path / "out", tmp_path / "docs" / "results.md", header=["header line"],
+                      training_logs={"residual": log})
+    text = md.read_text()
+    for section in ("## Success and Posture", "## Stability", "## Intent", "## Action modules",
+                    "## Observation noise", "## Training curves", "header line"):
+        assert section in text
+    # the paper's numbers beside ours, from the paper's tables
+    assert "2.127 ± 0.165" in text and "0.449 ± 0.020" in text        # table:stab, Ours
+    assert "13.67 / 27.70 / 31.41 / 20.82 / 6.40" in text              # table: intent, Ours
+    assert "55.60 %" in text and "19.49 %" in text                     # table:ablation_action
+    assert "56.69 / 55.24 / 44.35" in text                             # table: tolerance
+    assert f"`{paper.STABILITY_TABLE}`" in text
+    for f in ("success.png", "posture.png", "intent.png", "noise.png", "training_curves.png",
+              "summary.csv", "episodes.csv", "intent.csv"):
+        assert (tmp_path / "out" / f).stat().st_size > 0, f
+    assert "](../out/success.png)" in text  # links relative to the Markdown file
+    rows = (tmp_path / "out" / "summary.csv").read_text().splitlines()
+    assert rows[0].startswith("method,split,seeds,episodes") and len(rows) == 1 + 5 * 2
+
+
+# --- clear one-line errors --------------------------------------------------------------------------
+def _cli(args, capsys):
+    from graspgf_drake.evaluate import main
+
+    rc = main(args)
+    err = capsys.readouterr().err.strip()
+    return rc, err
+
+
+def test_missing_checkpoint_is_one_line(tmp_path, capsys):
+    rc, err = _cli(["--policies", "primitive", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path)],
+                   capsys)
+    assert rc == 1 and len(err.splitlines()) == 1
+    assert "policy primitive: checkpoint" in err and "does not exist" in err
+
+
+def test_missing_split_and_unknown_policy_are_one_line(tmp_path, capsys):
+    rc, err = _cli(["--policies", "scripted", "--splits", "nosuch", "--out", str(tmp_path)], capsys)
+    assert rc == 1 and len(err.splitlines()) == 1 and "split nosuch: no grasp file" in err
+    rc, err = _cli(["--policies", "nosuch_policy", "--out", str(tmp_path)], capsys)
+    assert rc == 1 and len(err.splitlines()) == 1 and "unknown policy 'nosuch_policy'" in err and "scripted" in err
+    rc, err = _cli(["--report-only", "--out", str(tmp_path / "empty")], capsys)
+    assert rc == 1 and len(err.splitlines()) == 1 and "no evaluation" in err
+
+
+# --- resume of a killed evaluation ------------------------------------------------------------------
+def test_killed_evaluation_resumes_without_losing_or_repeating(quick_grasps, object_cache, tmp_path):
+    out = tmp_path / "eval"
+    cmd = [sys.executable, "-m", "graspgf_drake.evaluate", "--policies", "scripted", "scripted:nocoll",
+           "--splits", "quick", "--grasps", f"quick={quick_grasps}", "--objects", "1", "--seeds", "0", "1", "--rounds", "2",
+           "--workers", "2", "--cache-dir", str(object_cache), "--out", str(out), "--no-progress"]
+    results = out / "episodes.jsonl"
+    p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and p.poll() is None:
+            if results.exists() and len(results.read_bytes().splitlines()) >= 2:
+                break
+            time.sleep(0.2)
+        assert p.poll() is None, "the evaluation finished before it could be killed:\n" + p.stdout.read().decode()
+        os.killpg(p.pid, signal.SIGKILL)  # the evaluation and its workers, mid-run
+        p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    before = [json.loads(x) for x in results.read_bytes().splitlines() if x.strip().endswith(b"}")]
+    assert 2 <= len(before) < 8
+    done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert f": {len(before)} done, {8 - len(before)} to run" in done.stderr
+    lines = results.read_text().splitlines()
+    keys = [EpisodeKey.from_record(json.loads(x)).id for x in lines]
+    assert len(keys) == 8 == len(set(keys))  # every episode once
+    assert [json.loads(x) for x in lines[: len(before)]] == before  # nothing done before was redone
+    assert (out / "results.md").is_file() and (out / "success.png").is_file()
