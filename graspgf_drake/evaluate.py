@@ -288,18 +288,20 @@ def _load_split(name: str, path: Path):
     return ds, hashlib.sha256(data).hexdigest()
 
 
-def _folder_grasps(folder: Path, names: list[str], out: Path, cache_dir: Path) -> Path:
-    """Synthesise and verify grasps of the folder's meshes, if the synthesis API can resolve them."""
+def _synthesis_takes_folders() -> bool:
     import inspect
 
     from graspgf_drake.grasps import synthesize
 
-    params = inspect.signature(synthesize.run).parameters
-    if "folders" not in params:
-        raise EvalError(f"--folder {folder}: this checkout's grasp synthesis cannot resolve folder meshes yet "
-                        "(graspgf_drake.grasps.synthesize.run has no 'folders' argument); synthesise its grasps "
-                        "elsewhere and pass them with --folder-grasps FILE")
+    return "folders" in inspect.signature(synthesize.run).parameters
+
+
+def _folder_grasps(folder: Path, names: list[str], out: Path, cache_dir: Path) -> Path:
+    """Synthesise and verify grasps of the folder's meshes (resumable: ``OUT/folder_grasps.npz``)."""
+    from graspgf_drake.grasps import synthesize
+
     path = out / "folder_grasps.npz"
+    out.mkdir(parents=True, exist_ok=True)
     synthesize.run(names, path, cache_dir, synthesize.SynthesisSettings(), folders=[folder])
     return path
 
@@ -309,7 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--policies", nargs="+", default=["scripted", "primitive_timed"], metavar="METHOD",
                     help="policy names from systems.policies, optionally NAME:nocoll (collision off until the lift)")
-    ap.add_argument("--splits", nargs="+", default=list(SPLITS), metavar="SPLIT")
+    ap.add_argument("--splits", nargs="*", default=list(SPLITS), metavar="SPLIT",
+                    help="object splits (default: all three; none with --folder: only the folder)")
     ap.add_argument("--grasps", nargs="*", default=[], metavar="SPLIT=PATH",
                     help="grasp file of a split (default datasets/grasps/SPLIT.npz)")
     ap.add_argument("--objects", type=int, default=None, help="only the first N objects of each split's file")
@@ -405,7 +408,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         return _main(args, argv)
-    except (EvalError, ResultsError, ValueError, OSError, KeyError) as e:
+    except (EvalError, ResultsError, ValueError, OSError, KeyError, RuntimeError) as e:
         if args.debug:
             raise
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
@@ -452,6 +455,16 @@ def _main(args, argv) -> int:
         if not path.is_file():
             raise EvalError(f"policy {pol}: checkpoint {path} does not exist (pass --checkpoint {pol}=PATH)")
         checkpoints[pol] = path
+    from graspgf_drake.scenario import load_scenario
+    from systems.policies import make_policy
+
+    task = load_scenario(args.scenario).task
+    for pol in sorted({m.policy for m in methods}):  # a checkpoint that does not load: one line, here
+        try:
+            make_policy(pol, checkpoints.get(pol), args.close_steps, task=task)
+        except Exception as e:  # noqa: BLE001 - whatever the policy's loader raises
+            raise EvalError(f"policy {pol}: cannot be made from {checkpoints.get(pol)} "
+                            f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
 
     # splits: grasp files (one read each, hashed) and their objects
     from graspgf_drake.objects import ObjectLibrary
@@ -468,11 +481,17 @@ def _main(args, argv) -> int:
         fnames = [s.name for s in folder_specs(args.folder)]
         if not fnames:
             raise EvalError(f"--folder {args.folder}: no OBJ/STL/PLY meshes in it")
+        if args.folder_grasps is None and not _synthesis_takes_folders():
+            raise EvalError(f"--folder {args.folder}: this checkout's grasp synthesis cannot resolve folder meshes "
+                            "yet (graspgf_drake.grasps.synthesize.run has no 'folders' argument); pass verified "
+                            "grasps of its meshes with --folder-grasps FILE")
         lib = ObjectLibrary(cache_dir=args.cache_dir, folders=folders)
         for n in fnames:
             lib.get(n)  # build (convex decomposition) once, before the workers start
         files[FOLDER_SPLIT] = args.folder_grasps or _folder_grasps(args.folder, fnames, out, args.cache_dir)
         splits.append(FOLDER_SPLIT)
+    if not splits:
+        raise EvalError("no split to evaluate (give --splits or --folder)")
     datasets, objects, grasp_meta = {}, {}, {}
     for split in splits:
         path = files.get(split, REPO / "datasets" / "grasps" / f"{split}.npz")

@@ -1,5 +1,8 @@
 """Evaluates a finger policy on a split: Success, Posture, Stability, as in the paper.
 
+One policy, one split, one process, a printed summary. For the paper's tables (several policies,
+splits and seeds, all cores, resumable, a Markdown report) use ``python -m graspgf_drake.evaluate``.
+
     python -m graspgf_drake.task.evaluate --grasps data/grasps/seen_unseen.npz --policy scripted --episodes 40
     python -m graspgf_drake.task.evaluate --grasps data/grasps/unseen_category.npz --policy primitive \
         --checkpoint checkpoints/graspgf_primitive.pt --no-collision-approach
