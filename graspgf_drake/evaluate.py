@@ -169,9 +169,16 @@ def _worker_main(init: dict, tasks, results, parent: int) -> None:
 
     torch.set_num_threads(1)
     runner = EpisodeRunner(**init)
+
+    def orphaned() -> bool:
+        if os.getppid() == parent:
+            return False
+        results.cancel_join_thread()  # nobody reads the queue any more: do not wait on it at exit
+        return True
+
     while True:
-        if os.getppid() != parent:  # the evaluation was killed: stop, its results file is the truth
-            return
+        if orphaned():  # the evaluation was killed: stop, its results file is the truth
+            os._exit(0)
         try:
             group = tasks.get(timeout=1.0)
         except queue.Empty:
@@ -181,8 +188,8 @@ def _worker_main(init: dict, tasks, results, parent: int) -> None:
         for key in group:
             rec = runner.run(key)
             rec["worker"] = os.getpid()
-            if os.getppid() != parent:
-                return
+            if orphaned():
+                os._exit(0)
             results.put(rec)
 
 
@@ -419,6 +426,9 @@ def main(argv=None) -> int:
 def _main(args, argv) -> int:
     out: Path = args.out
     meta_path = out / "run.json"
+    for item in args.training_logs:  # checked before hours of rollouts, not after
+        if not Path(item.rpartition("=")[2]).is_file():
+            raise EvalError(f"--training-logs {item}: no such file")
     if args.report_only:
         if not meta_path.is_file():
             raise EvalError(f"--report-only: {meta_path} does not exist (no evaluation in {out})")
