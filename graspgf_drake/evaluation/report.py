@@ -108,7 +108,7 @@ def _figures(cs: dict, intents: dict, out: Path, training_logs: dict[str, Path])
     splits, methods = _splits_of(cs), _methods_of(cs)
     if methods:
         for what, fname in (("success", "success.png"), ("posture", "posture.png")):
-            fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(splits) * max(1, len(methods)) / 2, 3.2))
+            fig, ax = plt.subplots(figsize=(max(4.5, 1.6 + 0.7 * len(splits) * len(methods)), 3.4))
             w = 0.8 / len(methods)
             for i, m in enumerate(methods):
                 xs, ys, lo, hi = [], [], [], []
@@ -128,8 +128,8 @@ def _figures(cs: dict, intents: dict, out: Path, training_logs: dict[str, Path])
                 ax.bar(xs, ys, w, yerr=[np.maximum(lo, 0), np.maximum(hi, 0)], capsize=3, label=m)
             ax.set_xticks(range(len(splits)), splits)
             ax.set_ylabel("Success (%)" if what == "success" else "Posture (rad)")
-            ax.set_title("Success (bars: seed mean; whiskers: 95 % Wilson)" if what == "success"
-                         else "Posture (mean ± std over seeds)", fontsize=9)
+            ax.set_title("Success: mean over seeds, 95 % Wilson interval" if what == "success"
+                         else "Posture: mean ± std over seeds", fontsize=9)
             ax.legend(fontsize=7)
             fig.tight_layout()
             figs[what] = out / fname
@@ -137,7 +137,7 @@ def _figures(cs: dict, intents: dict, out: Path, training_logs: dict[str, Path])
             plt.close(fig)
     keys = [k for k in intents if not Method.parse(k[0]).noise]
     if keys:
-        fig, ax = plt.subplots(figsize=(6, 0.6 + 0.45 * len(keys)))
+        fig, ax = plt.subplots(figsize=(7, 1.2 + 0.4 * len(keys)))
         for i, k in enumerate(keys):
             shares = intents[k]["all"]
             left = 0.0
@@ -147,7 +147,7 @@ def _figures(cs: dict, intents: dict, out: Path, training_logs: dict[str, Path])
                 left += 100 * sh
         ax.set_yticks(range(len(keys)), [f"{m} ({s})" for m, s in keys], fontsize=7)
         ax.set_xlabel("share of objects (%) by successes out of the rounds")
-        ax.legend(fontsize=7, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(keys) < 3 else -0.15))
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), title="successes", title_fontsize=7)
         fig.tight_layout()
         figs["intent"] = out / "intent.png"
         fig.savefig(figs["intent"], dpi=110)
