@@ -348,6 +348,12 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _shown(path: str) -> str:
+    """A path as the report shows it: relative to the repository where it lies inside it."""
+    p = Path(path).resolve()
+    return str(p.relative_to(REPO)) if p.is_relative_to(REPO) else str(path)
+
+
 def _report(args, out: Path, meta: dict, replays: list[Path]) -> Path:
     from graspgf_drake.evaluation.report import write_report
 
@@ -356,9 +362,9 @@ def _report(args, out: Path, meta: dict, replays: list[Path]) -> Path:
               f"- git commit: `{meta['commit']}`",
               f"- date (UTC): {time.strftime('%Y-%m-%d %H:%M', time.gmtime())}"]
     for pol, (path, digest) in sorted(meta.get("checkpoints", {}).items()):
-        header.append(f"- checkpoint of `{pol}`: `{path}` sha256 `{digest}`")
+        header.append(f"- checkpoint of `{pol}`: `{_shown(path)}` sha256 `{digest}`")
     for split, (path, digest) in sorted(meta.get("grasps", {}).items()):
-        header.append(f"- grasps of `{split}`: `{path}` sha256 `{digest}`")
+        header.append(f"- grasps of `{split}`: `{_shown(path)}` sha256 `{digest}`")
     s = meta.get("settings", {})
     header.append(f"- settings: seeds {s.get('seeds')}, rounds {s.get('rounds')}, objects per split "
                   f"{s.get('objects') or 'all'}, test trajectory patterns, scenario `{s.get('scenario') or 'default'}`, "
@@ -557,10 +563,10 @@ def _main(args, argv) -> int:
         print(f"{len(keys)} episodes ({len(methods)} methods x {len(objects)} splits x {len(args.seeds)} seeds x "
               f"objects x {args.rounds} rounds): {len(keys) - len(pending)} done, {len(pending)} to run on "
               f"{args.workers} worker(s)", file=sys.stderr)
-        t_start = time.time()
+        t_start, load = time.time(), os.getloadavg()[0]
         done, wall = run_episodes(pending, init, store, args.workers, len(keys), progress=not args.no_progress)
         meta["invocations"].append({"episodes": done, "wall_s": wall, "workers": args.workers, "started": t_start,
-                                    "machine": f"{os.cpu_count()} cores"})
+                                    "machine": f"{os.cpu_count()} cores, load average {load:.1f} at the start"})
         from graspgf_drake.atomic_file import atomic_write_text
         atomic_write_text(meta_path, json.dumps(meta, indent=1))
         replays = []
