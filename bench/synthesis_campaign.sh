@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W="${WORKERS:-1}"
-for spec in "seen_unseen 40" "unseen_category 40" "train 200" "seen_unseen 96" "unseen_category 142" "train 375"; do
+for spec in "unseen_category 20" "seen_unseen 40" "unseen_category 40" "train 200" "seen_unseen 96" "unseen_category 142" "train 375"; do
   set -- $spec
   python -m graspgf_drake.grasps.synthesize --split "$1" --objects "$2" --workers "$W" --out "datasets/grasps/$1.npz"
 done

@@ -56,6 +56,10 @@ class Scenario:
     wrist_kd_rotation: float = 8.0
     # Period of the floating-wrist command (pose -> joint targets); a multiple of time_step.
     wrist_command_period: float = 1.0 / 240.0
+    # How the floating wrist follows the episode's path: "pose" (the wrist_pose_desired input,
+    # converted to joint targets in Python every wrist_command_period) or "joint_trajectory" (the
+    # whole path turned into a floating-joint trajectory at reset and played by a C++ source).
+    wrist_playback: str = "pose"
     # UR10e base pose in the world [x, y, z, roll, pitch, yaw] and differential-IK period. The
     # default (0.75 m behind the table centre, yawed 90 deg) keeps table-top wrist poses far from
     # the shoulder and elbow singularities (graspgf_drake/arm/ur10e_description.DEFAULT_BASE_POSE).
@@ -86,6 +90,9 @@ class Scenario:
         if abs(ratio - round(ratio)) > 1e-6:
             raise ScenarioError(f"scenario field 'policy_dt' ({self.policy_dt}) must be a multiple of "
                                 f"time_step ({self.time_step})")
+        if self.wrist_playback not in ("pose", "joint_trajectory"):
+            raise ScenarioError(f"scenario field 'wrist_playback' is {self.wrist_playback!r}; "
+                                "expected 'pose' or 'joint_trajectory'")
         if self.arm_command not in ARM_COMMANDS:
             raise ScenarioError(f"scenario field 'arm_command' is {self.arm_command!r}; expected one of {ARM_COMMANDS}")
         if self.arm_command == "joint_position" and self.variant != "ur10e":

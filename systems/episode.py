@@ -71,6 +71,8 @@ class GraspEpisode:
         st = self.gd.station
         self.gd.wrist_source.set_trajectory(self._ctx(self.gd.wrist_source), np.asarray(spec.trajectory, float), 0.0)
         st.set_wrist(self.context, np.asarray(spec.trajectory[0], float))
+        if st.plays_wrist_path:
+            st.play_wrist_path(self.context, np.asarray(spec.trajectory, float), 0.0, self.scenario.policy_dt)
         st.set_fingers(self.context, spec.initial_joints)
         if st.object_body_index is not None:
             st.set_object(self.context, spec.object_pose)
@@ -161,6 +163,8 @@ class GraspEpisode:
         poses = lift_poses(wrist_now, dt, lift)
         t0 = self.context.get_time()
         self.gd.wrist_source.set_trajectory(self._ctx(self.gd.wrist_source), poses, t0)
+        if st.plays_wrist_path:
+            st.play_wrist_path(self.context, poses, t0, dt)
         self.simulator.AdvanceTo(t0 + (n_close + n_settle) * dt)  # closed and settled
         wrist_before, obj_before = st.wrist_pose(self.context), self._object_pose()
         self.simulator.AdvanceTo(t0 + (len(poses) - 1) * dt)

@@ -48,7 +48,8 @@ def build_grasp_diagram(scenario: Scenario, obj=None, policy: FingerPolicy | Non
     sd = station.diagram
     if task.action_base == "measured":
         b.Connect(sd.GetOutputPort("finger_state"), integrator.GetInputPort("finger_state"))
-    b.Connect(source.GetOutputPort("wrist_pose"), sd.GetInputPort("wrist_pose_desired"))
+    if not station.plays_wrist_path:
+        b.Connect(source.GetOutputPort("wrist_pose"), sd.GetInputPort("wrist_pose_desired"))
     b.Connect(integrator.GetOutputPort("finger_targets"), sd.GetInputPort("finger_targets"))
     wiring = None
     if policy is not None:

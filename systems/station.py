@@ -41,7 +41,8 @@ from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, Multibod
 from pydrake.multibody.tree import (BodyIndex, ModelInstanceIndex, PdControllerGains, PrismaticJoint, RevoluteJoint,
                                     SpatialInertia, UnitInertia)
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, MatrixGain
+from pydrake.systems.primitives import Demultiplexer, MatrixGain, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.atomic_file import atomic_write_text
@@ -290,6 +291,26 @@ class Station:
         v[self.finger_velocity_indices] = 0.0
         self.plant.SetVelocities(pc, v)
 
+    @property
+    def plays_wrist_path(self) -> bool:
+        """The wrist follows a whole path given by :meth:`play_wrist_path` (no wrist_pose_desired input)."""
+        return self.scenario.variant == "floating_wrist" and self.scenario.wrist_playback == "joint_trajectory"
+
+    def play_wrist_path(self, root_context, poses: np.ndarray, start_time: float, dt: float) -> None:
+        """Play wrist ``poses`` (K, 7) at ticks ``start_time + k dt`` (linear between ticks in the
+        floating joints, held after the last) on the C++ trajectory source."""
+        if not self.plays_wrist_path:
+            raise RuntimeError("play_wrist_path needs variant floating_wrist with wrist_playback: joint_trajectory")
+        q, qs = None, []
+        for pose in np.asarray(poses, dtype=float):
+            q = wrist_pose_to_floating_q(pose, q_near=q)
+            qs.append(q)
+        qs = np.array(qs).T
+        times = start_time + dt * np.arange(qs.shape[1] + 1)
+        qs = np.concatenate([qs, qs[:, -1:]], axis=1)  # a last segment at rest: hold after the path
+        self.wrist_command.UpdateTrajectory(PiecewisePolynomial.FirstOrderHold(times, qs))
+        root_context.SetTime(root_context.get_time())  # the source's cached output is stale now
+
     def set_wrist(self, root_context, pose: np.ndarray) -> None:
         """Put the hand at ``pose`` (and its command there, so nothing jumps at t = 0).
 
@@ -301,7 +322,8 @@ class Station:
             q = wrist_pose_to_floating_q(pose)
             self.plant.SetPositions(pc, self.wrist_instance, q)
             self.plant.SetVelocities(pc, self.wrist_instance, np.zeros(6))
-            self.wrist_command.initialise(self.wrist_command.GetMyMutableContextFromRoot(root_context), pose)
+            if not self.plays_wrist_path:
+                self.wrist_command.initialise(self.wrist_command.GetMyMutableContextFromRoot(root_context), pose)
         else:
             from graspgf_drake.arm import kinematics, ur10e_description as ur
             q_arm = kinematics.solve_wrist_ik(pose, arm_base_transform(self.scenario), q_seed=ur.HOME_POSITIONS)
@@ -375,7 +397,14 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) 
     b.Connect(targets.get_output_port(), plant.get_desired_state_input_port(hand))
 
     if scenario.variant == "floating_wrist":
-        wrist_command = b.AddNamedSystem("wrist_pose_to_floating_joints", WristPoseToFloatingJoints(scenario.wrist_command_period))
+        if scenario.wrist_playback == "joint_trajectory":
+            # The episode's whole wrist path is known at reset: its floating-joint trajectory plays
+            # from Drake's C++ TrajectorySource, so nothing in Python runs at each plant step.
+            wrist_command = b.AddNamedSystem("floating_wrist_trajectory", TrajectorySource(
+                PiecewisePolynomial(np.zeros((6, 1))), output_derivative_order=1))
+        else:
+            wrist_command = b.AddNamedSystem("wrist_pose_to_floating_joints",
+                                             WristPoseToFloatingJoints(scenario.wrist_command_period))
         b.Connect(wrist_command.get_output_port(), plant.get_desired_state_input_port(wrist_instance))
     else:
         if scenario.arm_command == "joint_position":
@@ -414,6 +443,8 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) 
     b.ExportInput(targets.get_input_port(), "finger_targets")
     if scenario.arm_command == "joint_position":
         b.ExportInput(wrist_command.GetInputPort("arm_position_commanded"), "arm_position_commanded")
+    elif scenario.wrist_playback == "joint_trajectory":
+        pass  # the wrist path is given whole: Station.play_wrist_path
     else:
         b.ExportInput(wrist_command.GetInputPort("wrist_pose_desired"), "wrist_pose_desired")
     b.ExportOutput(finger_state.get_output_port(), "finger_state")

@@ -1,0 +1,155 @@
+"""Fast rollouts (issue 12): agent steps/s of the RL configuration and its outcomes vs the accurate one.
+
+    python bench/bench_rollouts.py --grasps datasets/grasps/train.npz [--episodes 4] [--objects 4]
+                                   [--verify 40] [--workers 2]
+
+Configurations (all on the paper's task, docs/paper_fidelity.md):
+  accurate   plant step 1/960 s, the wrist pose converted to joint targets in Python every 1/240 s
+  cpp-wrist  the same step; the episode's wrist path as a floating-joint trajectory on a C++ source
+  step-2ms   cpp-wrist at 1/480 s        step-4ms  cpp-wrist at 1/240 s     step-8ms  at 1/120 s
+Each episode: reset, 50 agent steps of a scripted closing action through the gym env (observation
+built), then the lift test inside the last step. Configurations are timed in turn, A B C ... A B C,
+so machine noise hits all of them alike; the ratio to ``accurate`` is measured in the same run.
+``--verify N`` lift-tests N grasps of the file in every configuration (pass rate, and how many
+grasps verified in the accurate one also pass in each other: the transfer column).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+
+from graspgf_drake import hand_description as hd
+from graspgf_drake.task.action import ACTION_SCALE
+
+CONFIGS = {
+    "accurate": dict(),
+    "cpp-wrist": dict(wrist_playback="joint_trajectory"),
+    "step-2ms": dict(wrist_playback="joint_trajectory", time_step=1 / 480, wrist_command_period=1 / 240),
+    "step-4ms": dict(wrist_playback="joint_trajectory", time_step=1 / 240, wrist_command_period=1 / 240),
+    "step-8ms": dict(wrist_playback="joint_trajectory", time_step=1 / 120, wrist_command_period=1 / 120),
+}
+
+
+def closing_action(goal, joints_normalised, step, horizon=50, close=25):
+    """Close towards the goal over the last ``close`` ticks (actions on the measured joints)."""
+    if step < horizon - close:
+        return np.zeros(18, np.float32)
+    q = hd.denormalise_joints(joints_normalised)
+    nxt = q + (goal - q) / max(horizon - step, 1)
+    return np.clip((nxt - q) / ACTION_SCALE, -1, 1).astype(np.float32)
+
+
+def episodes(env, seeds):
+    steps, wins = 0, 0
+    t0 = time.perf_counter()
+    for s in seeds:
+        obs, info = env.reset(seed=int(s))
+        for k in range(env.task.horizon):
+            obs, r, term, trunc, out = env.step(closing_action(info["goal_joints"], obs["joints"], k))
+            steps += 1
+        wins += bool(out.get("is_success"))
+    return steps, time.perf_counter() - t0, wins
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--grasps", default="datasets/grasps/train.npz")
+    ap.add_argument("--episodes", type=int, default=4, help="episodes per configuration and round")
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--objects", type=int, default=4)
+    ap.add_argument("--verify", type=int, default=0, help="lift-test this many grasps per configuration")
+    ap.add_argument("--workers", type=int, default=0, help="also time a SubprocVecEnv of N workers (fastest config)")
+    ap.add_argument("--configs", default=",".join(CONFIGS))
+    ap.add_argument("--cache-dir", default=".cache/objects")
+    args = ap.parse_args()
+    from graspgf_drake.grasps.dataset import load
+    from graspgf_drake.objects import ObjectLibrary
+    from graspgf_drake.scenario import Scenario
+    from systems.grasp_env import GraspEnv
+
+    ds = load(args.grasps)
+    names = [str(n) for n in ds.object_names[:args.objects]]
+    lib = ObjectLibrary(cache_dir=args.cache_dir)
+    objects = {n: lib.get(n) for n in names}
+    keys = args.configs.split(",")
+    envs = {k: GraspEnv(ds, objects, scenario=Scenario(**CONFIGS[k]), pattern_split="test", mix_patterns=False)
+            for k in keys}
+    for k in keys:  # build every object's Diagram before timing
+        for s in range(len(names)):
+            envs[k].reset(seed=10_000 + s)
+    total = {k: [0, 0.0, 0, 0] for k in keys}
+    for r in range(args.rounds):
+        seeds = np.arange(args.episodes) + 100 * r
+        for k in keys:
+            n, t, w = episodes(envs[k], seeds)
+            total[k][0] += n; total[k][1] += t; total[k][2] += w; total[k][3] += len(seeds)
+    if args.episodes and args.rounds:
+        base = total[keys[0]][0] / total[keys[0]][1]
+        print(f"{'config':10s} {'agent steps/s':>14s} {'x ' + keys[0]:>12s} {'scripted success':>17s}")
+        for k in keys:
+            n, t, w, e = total[k]
+            print(f"{k:10s} {n / t:14.1f} {n / t / base:12.2f} {w:>9d}/{e:<7d}")
+
+    if args.workers:
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+        from systems.grasp_env import make_env_fn
+        fast = keys[-1]
+        fns = [make_env_fn(args.grasps, names, args.cache_dir, seed=i, scenario=Scenario(**CONFIGS[fast]),
+                           pattern_split="test", mix_patterns=False) for i in range(args.workers)]
+        venv = SubprocVecEnv(fns, start_method="spawn")
+        try:
+            obs = venv.reset()
+            goals = np.stack(venv.get_attr("info"))  # noqa: F841 - warm-up
+            steps, t0 = 0, time.perf_counter()
+            for _ in range(args.episodes * args.rounds):
+                infos = venv.get_attr("info")
+                for k in range(50):
+                    act = np.stack([closing_action(infos[i]["goal_joints"], obs["joints"][i], k)
+                                    for i in range(args.workers)])
+                    obs, r, done, infos_step = venv.step(act)
+                    steps += args.workers
+            vec = steps / (time.perf_counter() - t0)
+            print(f"{fast} x{args.workers} workers (SubprocVecEnv): {vec:.1f} agent steps/s "
+                  f"({vec / (total[fast][0] / total[fast][1]):.2f}x its single process)")
+        finally:
+            venv.close()
+
+    if args.verify:
+        from systems.grasp_verifier import GraspVerifier
+        idx = np.linspace(0, len(ds) - 1, args.verify).astype(int)
+        passed = {}
+        for k in keys:
+            sc, ok, cache = Scenario(**CONFIGS[k]), [], {}
+            for g in idx:
+                name = str(ds.object_names[ds.object_index[g]])
+                if name not in cache:
+                    cache = {name: GraspVerifier(lib.get(name), scenario=sc)}
+                ok.append(cache[name].verify(ds.joints[g], ds.wrist_pos[g], ds.wrist_quat[g],
+                                             rng=np.random.default_rng(int(g)))[0])
+            passed[k] = np.array(ok)
+        ref = passed[keys[0]]
+        print(f"\nverification of {len(idx)} grasps; transfer = of those verified in {keys[0]}, how many pass here")
+        for k in keys:
+            p = passed[k]
+            lo, hi = _wilson(p.sum(), len(p))
+            print(f"{k:10s} pass {p.sum():3d}/{len(p)} ({p.mean():.0%}, 95% [{lo:.0%}, {hi:.0%}])  "
+                  f"transfer {np.sum(p & ref)}/{ref.sum()}")
+
+
+def _wilson(k, n, z=1.96):
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return c - h, c + h
+
+
+if __name__ == "__main__":
+    main()
