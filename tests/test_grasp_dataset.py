@@ -123,3 +123,22 @@ def test_an_object_that_fails_is_recorded_not_fatal(tmp_path):
     entry = w.progress["objects"]["no_such_object"]
     assert entry["n_kept"] == 0 and "unknown object" in entry["error"]
     assert not SplitWriter(tmp_path / "g.npz").done("no_such_object")  # retried by a rerun
+
+
+def test_manifest_counts_grasps_objects_and_yield(tmp_path):
+    import json
+    from graspgf_drake.grasps import manifest
+    d = _ds(n=4, m=2)
+    ds = dsio.GraspDataset(d.joints, d.wrist_pos, d.wrist_quat, d.object_index, np.array(["box_000", "box_001"]),
+                           d.object_pose, d.clouds)
+    dsio.save(ds, tmp_path / "train.npz")
+    (tmp_path / "train.npz.progress.json").write_text(json.dumps({"objects": {
+        "box_000": {"n_kept": 2, "n_tested": 5, "n_verified": 3, "t_total": 30.0},
+        "box_001": {"n_kept": 2, "n_tested": 4, "n_verified": 2, "t_total": 30.0},
+        "cone_000": {"n_kept": 0, "n_tested": 6, "n_verified": 0, "t_total": 20.0}}}))
+    assert manifest.main([str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "manifest.json").read_text())["splits"]["train"]
+    assert (m["grasps"], m["objects_with_grasps"], m["objects_processed"]) == (4, 2, 3)
+    assert m["lift_tests_passed"] == 5 and m["lift_tests"] == 15 and m["no_verified_grasp"] == ["cone_000"]
+    assert m["categories"]["box"]["grasps"] == 4 and "cone_000" in (tmp_path / "MANIFEST.md").read_text()
+    assert manifest.main([str(tmp_path / "missing")]) == 1
