@@ -2,7 +2,10 @@
 
 ``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
 ``primitive``: a^p every tick (the paper's "w/o RL"); ``primitive_timed``: a^p over the last
-``close_steps`` ticks only (GraspGF's "how" with a fixed "when").
+``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
+residual policy on a^p (GraspGF's full method, ``residual_checkpoint``, default
+checkpoints/residual/policy.pt); ``ppo`` / ``ppo_goal``: the learned baselines
+(checkpoints/residual/<name>.pt unless ``residual_checkpoint`` is given).
 """
 
 from __future__ import annotations
@@ -12,10 +15,12 @@ from pathlib import Path
 from graspgf_drake.task.config import TaskConfig
 from graspgf_drake.task.scripted import CloseToJoints
 
-POLICIES = ("scripted", "primitive", "primitive_timed")
+POLICIES = ("scripted", "primitive", "primitive_timed", "residual", "ppo", "ppo_goal")
+LEARNED = ("residual", "ppo", "ppo_goal")
 
 
-def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None):
+def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None,
+                residual_checkpoint: Path | None = None):
     """The policy called ``kind`` (see the module docstring) for the task ``task`` (default: the paper's)."""
     task = task or TaskConfig()
     horizon = task.horizon
@@ -26,4 +31,10 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
         start = horizon - close_steps if kind == "primitive_timed" else 0
         return GraspGFPrimitivePolicy.from_checkpoint(checkpoint, start_step=start)
+    if kind in LEARNED:
+        from systems.residual_policy import DEFAULT_PRIMITIVE, DEFAULT_RESIDUAL, ResidualPolicy
+        path = residual_checkpoint or (DEFAULT_RESIDUAL if kind == "residual" else DEFAULT_RESIDUAL.with_name(f"{kind}.pt"))
+        if not Path(path).exists():
+            raise FileNotFoundError(f"policy {kind!r}: no checkpoint {path} (python -m graspgf_drake.residual.train)")
+        return ResidualPolicy.from_checkpoint(path, checkpoint or DEFAULT_PRIMITIVE)
     raise ValueError(f"unknown policy {kind!r}; expected one of {POLICIES}")

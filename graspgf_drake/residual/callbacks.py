@@ -1,0 +1,189 @@
+"""Stable-Baselines3 callbacks of the residual training: KL-adaptive learning rate, wall-time split
+(env vs learner), progress bar, CSV log, periodic checkpoints with RNG state, held-out evaluation."""
+
+from __future__ import annotations
+
+import csv
+import os
+import random
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+
+class ConstantLR:
+    """A picklable constant schedule (SB3 calls ``lr_schedule(progress_remaining)``)."""
+
+    def __init__(self, value: float):
+        self.value = float(value)
+
+    def __call__(self, _progress: float) -> float:
+        return self.value
+
+
+def adapt_lr(lr: float, kl: float, target: float = 0.016, lo: float = 1e-5, hi: float = 1e-2) -> float:
+    """The released code's rule: lr / 1.5 if KL > 2 target, lr * 1.5 if KL < target / 2, bounded."""
+    if kl > 2.0 * target:
+        lr = lr / 1.5
+    elif kl < 0.5 * target:
+        lr = lr * 1.5
+    return float(min(max(lr, lo), hi))
+
+
+class KLAdaptiveLR(BaseCallback):
+    """After each PPO update, adapt the learning rate to the update's approximate KL (read when the
+    next rollout ends, before the next update; SB3 applies ``lr_schedule`` at the start of train())."""
+
+    def __init__(self, target: float = 0.016, lo: float = 1e-5, hi: float = 1e-2):
+        super().__init__()
+        self.target, self.lo, self.hi = target, lo, hi
+        self.last_kl = float("nan")
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        kl = self.model.logger.name_to_value.get("train/approx_kl")
+        if kl is None:
+            return
+        self.last_kl = float(kl)
+        lr = adapt_lr(self.model.lr_schedule(1.0), self.last_kl, self.target, self.lo, self.hi)
+        self.model.lr_schedule = ConstantLR(lr)
+        self.model.learning_rate = lr
+
+
+def rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "random": random.getstate()}
+
+
+def set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["random"])
+
+
+def save_checkpoint(model, path: Path, extra: dict) -> None:
+    """``path``.zip (SB3: weights, optimizer, lr, timesteps) and ``path``.state.pt (RNG states and
+    ``extra``), each written to a temporary name and renamed (a kill leaves the last good pair)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + "_tmp")
+    model.save(tmp)  # writes tmp.zip
+    st = dict(extra, rng=rng_state(), num_timesteps=model.num_timesteps)
+    torch.save(st, str(tmp) + ".state.pt")
+    os.replace(str(tmp) + ".zip", str(path) + ".zip")
+    os.replace(str(tmp) + ".state.pt", str(path) + ".state.pt")
+
+
+class TrainingMonitor(BaseCallback):
+    """Per PPO iteration: the time split, episode outcomes, a CSV row, the progress bar, checkpoints
+    every ``checkpoint_every`` iterations, and ``evaluate(iteration)`` every ``eval_every``."""
+
+    def __init__(self, out: Path, total_timesteps: int, checkpoint_every: int = 10, eval_every: int = 0,
+                 evaluate=None, state_extra=None, progress: bool = True, kl_cb: KLAdaptiveLR | None = None,
+                 start_iteration: int = 0, window: int = 50):
+        super().__init__()
+        self.out = Path(out)
+        self.total = total_timesteps
+        self.checkpoint_every, self.eval_every = checkpoint_every, eval_every
+        self.evaluate = evaluate
+        self.state_extra = state_extra or (lambda: {})
+        self.progress = progress
+        self.kl_cb = kl_cb
+        self.iteration = start_iteration
+        self.recent = deque(maxlen=window)
+        self.t_env = self.t_learn = self.t_other = 0.0
+        self.iter_success: list[bool] = []
+        self.iter_reward: list[float] = []
+        self._ep_reward = None
+
+    def _on_training_start(self) -> None:
+        self.t0 = time.perf_counter()
+        self._t_rollout_start = self.t0
+        self._t_rollout_end = None
+        self._steps0 = self.model.num_timesteps
+        self.csv_path = self.out / "progress.csv"
+        new = not self.csv_path.exists()
+        self._csv = open(self.csv_path, "a", newline="")
+        self._w = csv.writer(self._csv)
+        if new:
+            self._w.writerow(["iteration", "timesteps", "wall_s", "env_s", "learn_s", "other_s", "episodes", "success",
+                              "success_recent", "ep_reward", "lr", "approx_kl", "value_loss", "policy_loss",
+                              "clip_fraction", "std", "steps_per_s"])
+        self._bar = None
+        if self.progress:
+            from tqdm import tqdm
+            self._bar = tqdm(total=self.total, initial=self.model.num_timesteps, unit="step", dynamic_ncols=True)
+        self._ep_reward = np.zeros(self.training_env.num_envs)
+
+    def _on_rollout_start(self) -> None:
+        now = time.perf_counter()
+        if self._t_rollout_end is not None:
+            self.t_learn += now - self._t_rollout_end
+            self._row()
+            self._t_rollout_end = None
+        after = time.perf_counter()
+        self.t_other += after - now  # evaluation and checkpoints
+        self._t_rollout_start = after
+
+    def _on_step(self) -> bool:
+        self._ep_reward += self.locals["rewards"]
+        for i, (done, info) in enumerate(zip(self.locals["dones"], self.locals["infos"])):
+            if done:
+                s = bool(info.get("is_success", False))
+                self.recent.append(s)
+                self.iter_success.append(s)
+                self.iter_reward.append(float(self._ep_reward[i]))
+                self._ep_reward[i] = 0.0
+        if self._bar is not None:
+            self._bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_rollout_end(self) -> None:
+        now = time.perf_counter()
+        self.t_env += now - self._t_rollout_start
+        self._t_rollout_end = now
+
+    def _row(self) -> None:
+        """One CSV row for the iteration whose update just finished (called at the next rollout start
+        and at the end of training)."""
+        self.iteration += 1
+        v = self.model.logger.name_to_value
+        wall = time.perf_counter() - self.t0
+        sps = (self.model.num_timesteps - self._steps0) / max(wall, 1e-9)
+        std = float(torch.exp(self.model.policy.log_std.detach()).mean()) if hasattr(self.model.policy, "log_std") else float("nan")
+        succ = float(np.mean(self.iter_success)) if self.iter_success else float("nan")
+        recent = float(np.mean(self.recent)) if self.recent else float("nan")
+        self._w.writerow([self.iteration, self.model.num_timesteps, f"{wall:.2f}", f"{self.t_env:.2f}",
+                          f"{self.t_learn:.2f}", f"{self.t_other:.2f}", len(self.iter_success), succ, recent,
+                          float(np.mean(self.iter_reward)) if self.iter_reward else float("nan"),
+                          self.model.lr_schedule(1.0), v.get("train/approx_kl", float("nan")),
+                          v.get("train/value_loss", float("nan")), v.get("train/policy_gradient_loss", float("nan")),
+                          v.get("train/clip_fraction", float("nan")), std, f"{sps:.2f}"])
+        self._csv.flush()
+        self.iter_success, self.iter_reward = [], []
+        if self._bar is not None:
+            self._bar.set_postfix(it=self.iteration, success=f"{recent:.2f}", steps_s=f"{sps:.1f}",
+                                  learn=f"{self.t_learn / max(wall, 1e-9):.0%}", lr=f"{self.model.lr_schedule(1.0):.1e}")
+        if self.eval_every and self.evaluate is not None and self.iteration % self.eval_every == 0:
+            self.evaluate(self.iteration)
+        if self.checkpoint_every and self.iteration % self.checkpoint_every == 0:
+            self.checkpoint()
+
+    def checkpoint(self) -> None:
+        save_checkpoint(self.model, self.out / "last", dict(self.state_extra(), iteration=self.iteration,
+                                                            t_env=self.t_env, t_learn=self.t_learn,
+                                                            t_other=self.t_other))
+
+    def _on_training_end(self) -> None:
+        if self._t_rollout_end is not None:
+            self.t_learn += time.perf_counter() - self._t_rollout_end
+            self._t_rollout_end = None
+            self._row()
+        self.checkpoint()
+        self._csv.close()
+        if self._bar is not None:
+            self._bar.close()

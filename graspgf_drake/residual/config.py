@@ -1,0 +1,114 @@
+"""Settings of the residual policy and its baselines, in one picklable dataclass.
+
+Modes (``mode``):
+  ``full``         a = a^p * a^s + a^r (the paper's method; the net outputs 36 = a^s, a^r)
+  ``no_scale``     a = a^p + a^r (ablation "w/o a^s"; 18 outputs)
+  ``no_residual``  a = a^p * a^s (ablation "w/o a^r"; 18 outputs)
+  ``ppo``          a = out (PPO from scratch; no a^p input; 18 outputs; fingertip-distance reward)
+  ``ppo_goal``     a = out with the grasp's joints J* as a goal input (PPO(Goal); goal-distance reward)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+MODES = ("full", "no_scale", "no_residual", "ppo", "ppo_goal")
+N_ACT = 18
+N_UNDER = 4
+HISTORY = 5
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """PointNet encoder (conv1d channels, max-pool) -> ``point_hidden``; state MLP; head MLP."""
+
+    points: int = 256
+    channels: tuple[int, ...] = (64, 128, 256)
+    point_hidden: int = 512
+    state_hidden: tuple[int, ...] = (512, 512, 512)
+    head_hidden: tuple[int, ...] = (512, 512)
+    log_std_init: float = math.log(0.8)
+
+
+#: Named network sizes. ``cpu`` is the default chosen by measurement (docs in train.py --help and
+#: checkpoints/residual/MANIFEST.md); ``released`` is the released code's (for a GPU).
+NETWORKS = {
+    "cpu": NetworkConfig(points=256, channels=(64, 128, 256)),
+    "released": NetworkConfig(points=1024, channels=(64, 128, 512, 1024)),
+    "tiny": NetworkConfig(points=64, channels=(16, 32), point_hidden=32, state_hidden=(32,), head_hidden=(32,)),
+}
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """r_sim (every ``sim_every``-th tick): ``lambda_a * <a^p / (|a^p| + eps), dJ> / norm``.
+
+    ``released`` (default): lambda_a 0.1, eps 1e-5, norm = action_scale * 18 (the released code);
+    ``paper``: lambda_a 0.09, eps 0 (a^p / |a^p| = sign), norm 1. Terminal: success -> 1 replacing
+    the tick's other terms, else ``height`` * object rise (m). Baselines: ``distance`` per tick times
+    the mean fingertip-to-object distance (m, negative reward), ``goal`` per tick times the mean
+    |J - J*| (rad, negative reward)."""
+
+    sim: str = "released"
+    sim_every: int = 5
+    success: float = 1.0
+    height: float = 0.5
+    distance: float = 1.0
+    goal: float = 0.1
+
+    @property
+    def lambda_a(self) -> float:
+        return 0.1 if self.sim == "released" else 0.09
+
+    @property
+    def eps(self) -> float:
+        return 1e-5 if self.sim == "released" else 0.0
+
+
+@dataclass(frozen=True)
+class ResidualConfig:
+    mode: str = "full"
+    network: NetworkConfig = field(default_factory=lambda: NETWORKS["cpu"])
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    action_scale: float = 0.05
+    horizon: int = 50
+    init_at_primitive: bool = True   # a^s = 1, a^r = 0 at initialisation (zero last layer + offset)
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode {self.mode!r}; expected one of {MODES}")
+
+    @property
+    def uses_primitive(self) -> bool:
+        return self.mode in ("full", "no_scale", "no_residual")
+
+    @property
+    def out_dim(self) -> int:
+        return 2 * N_ACT if self.mode == "full" else N_ACT
+
+    @property
+    def extra_dim(self) -> int:
+        """a^p (residual modes) or J* (ppo_goal) in the state; nothing for ppo."""
+        return 0 if self.mode == "ppo" else N_ACT
+
+    @property
+    def state_dim(self) -> int:
+        return N_ACT + N_UNDER + HISTORY * 7 + self.extra_dim
+
+    @property
+    def obs_dim(self) -> int:
+        return self.state_dim + 3 * self.network.points
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ResidualConfig":
+        net = dict(d.get("network", {}))
+        for k in ("channels", "state_hidden", "head_hidden"):
+            if k in net:
+                net[k] = tuple(net[k])
+        return cls(mode=d.get("mode", "full"), network=NetworkConfig(**net), reward=RewardConfig(**d.get("reward", {})),
+                   action_scale=d.get("action_scale", 0.05), horizon=d.get("horizon", 50),
+                   init_at_primitive=d.get("init_at_primitive", True))

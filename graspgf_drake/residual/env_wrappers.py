@@ -1,0 +1,48 @@
+"""Worker-side gymnasium wrapper around the task env (:class:`systems.grasp_env.GraspEnv`, by duck
+typing: this library layer does not import ``systems``).
+
+:class:`TaskInfoWrapper` adds what the baselines' dense rewards need to ``info`` on every step:
+``fingertip_distance`` (mean over the 5 fingertips of the distance to the nearest point of the
+object cloud moved with the object, m). Off by default (it costs a forward-kinematics call).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from graspgf_drake.poses import as_rigid_transform
+
+
+class TaskInfoWrapper(gym.Wrapper):
+    def __init__(self, env: gym.Env, fingertip_distance: bool = False):
+        super().__init__(env)
+        self.fingertip_distance = fingertip_distance
+        self._fk = None
+        self._cloud_O = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        if self.fingertip_distance:
+            ep = self.env.unwrapped.episode
+            X_WO = as_rigid_transform(ep._object_pose())
+            self._cloud_O = X_WO.inverse().multiply(np.asarray(ep.spec.cloud, float).T).T
+            info["fingertip_distance"] = self._distance()
+        return obs, info
+
+    def _distance(self) -> float:
+        from graspgf_drake.hand_fk import HandFK
+        from graspgf_drake.residual.rewards import fingertip_distance
+        if self._fk is None:
+            self._fk = HandFK()
+        env = self.env.unwrapped
+        ep, o = env.episode, env.last_obs
+        tips = self._fk.fingertips(o.wrist_pose, o.joints)
+        pts = as_rigid_transform(ep._object_pose()).multiply(self._cloud_O[::8].T).T
+        return float(fingertip_distance(tips[None], pts[None])[0])
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if self.fingertip_distance:
+            info["fingertip_distance"] = self._distance()
+        return obs, reward, terminated, truncated, info

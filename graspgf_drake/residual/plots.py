@@ -1,0 +1,58 @@
+"""The success-vs-agent-steps figure from the training CSVs (``progress.csv``, ``eval.csv``)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson interval of a success rate k / n."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return c - h, c + h
+
+
+def _read(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def plot_curves(out: Path, title: str = "") -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out = Path(out)
+    prog, ev = _read(out / "progress.csv"), _read(out / "eval.csv")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    if prog:
+        x = np.array([float(r["timesteps"]) for r in prog])
+        y = np.array([float(r["success_recent"]) for r in prog])
+        ax.plot(x, y, label="train rollouts (stochastic, last 50 episodes)")
+    for split in sorted({r["split"] for r in ev}):
+        rows = [r for r in ev if r["split"] == split]
+        x = np.array([float(r["timesteps"]) for r in rows])
+        k = np.array([int(r["successes"]) for r in rows])
+        n = np.array([int(r["episodes"]) for r in rows])
+        lo, hi = np.array([wilson(a, b) for a, b in zip(k, n)]).T
+        p = k / np.maximum(n, 1)
+        ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=f"{split} (deterministic, 95 % CI)")
+    ax.set_xlabel("agent steps")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or out.name)
+    fig.tight_layout()
+    path = out / "success.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

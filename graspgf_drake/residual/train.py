@@ -1,0 +1,276 @@
+"""Train the GraspGF residual policy (or a learned baseline) by PPO on the task env.
+
+    python -m graspgf_drake.residual.train --data datasets/grasps/train.npz --out out/residual
+    python -m graspgf_drake.residual.train --out out/residual --resume          # after a kill
+    python -m graspgf_drake.residual.train --baseline ppo --out out/ppo         # PPO from scratch
+    python -m graspgf_drake.residual.train --no-scale --out out/no_scale        # ablation w/o a^s
+
+Rollouts run in ``--n-envs`` subprocess workers (SB3 SubprocVecEnv of systems.grasp_env.GraspEnv);
+the main process computes a^p for all workers in one batched call, the reward and the policy's
+observation (graspgf_drake.residual.vec_env). PPO (Stable-Baselines3) with the paper's settings:
+n_steps 50 (one episode per env per iteration), 2 epochs, minibatch 64, gamma 0.99, GAE 0.95, clip
+0.2, value coefficient 2, entropy 0, grad-norm clip 1, advantage normalisation, lr 3e-4 adapted to
+a KL target of 0.016 after every update.
+
+Held-out evaluation: ``--eval-data`` (e.g. seen_unseen.npz) or, without it, the last
+``--holdout-objects`` objects of ``--data`` kept out of training; test trajectory patterns,
+deterministic policy, every ``--eval-every`` iterations. Outputs in ``--out``: progress.csv (one row
+per iteration: success, time split env / learner / other, lr, KL, ...), eval.csv, success.png,
+last.zip + last.state.pt (checkpoint: weights, optimizer, lr, RNG states; every
+``--checkpoint-every`` iterations and at the end), policy.pt (the policy alone, for
+systems.residual_policy). A run killed at any point continues with ``--resume``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class EnvFactory:
+    """Picklable: builds one worker's GraspEnv (its own objects) wrapped for the residual trainer."""
+
+    def __init__(self, data: str, names: list[str], cache_dir: str, seed: int, fingertip_distance: bool,
+                 pattern_split: str, scenario: str | None):
+        self.data, self.names, self.cache_dir, self.seed = data, names, cache_dir, seed
+        self.fingertip_distance, self.pattern_split, self.scenario = fingertip_distance, pattern_split, scenario
+
+    def __call__(self):
+        import torch
+        torch.set_num_threads(1)
+        from graspgf_drake.residual.env_wrappers import TaskInfoWrapper
+        from graspgf_drake.scenario import load_scenario
+        from systems.grasp_env import make_env_fn
+        scenario = load_scenario(Path(self.scenario) if self.scenario else None)
+        env = make_env_fn(self.data, self.names, self.cache_dir, self.seed, scenario=scenario,
+                          pattern_split=self.pattern_split, max_cached_diagrams=max(8, len(self.names)))()
+        return TaskInfoWrapper(env, fingertip_distance=self.fingertip_distance)
+
+
+def split_objects(names: list[str], n: int) -> list[list[str]]:
+    """Objects dealt to ``n`` workers (round robin) so that each keeps its Diagrams cached."""
+    n = max(1, min(n, len(names)))
+    return [names[i::n] for i in range(n)]
+
+
+def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, pattern_split: str, fingertip: bool):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    groups = split_objects(names, n_envs)
+    fns = [EnvFactory(data, groups[i % len(groups)], str(args.cache_dir), seed + 1000 * i, fingertip, pattern_split,
+                      str(args.scenario) if args.scenario else None) for i in range(n_envs)]
+    if args.vec == "dummy" or n_envs == 1:
+        return DummyVecEnv(fns)
+    return SubprocVecEnv(fns, start_method="forkserver")
+
+
+def residual_config(args):
+    from graspgf_drake.residual.config import NETWORKS, ResidualConfig, RewardConfig
+    mode = args.baseline or ("no_scale" if args.no_scale else "no_residual" if args.no_residual else "full")
+    return ResidualConfig(mode=mode, network=NETWORKS[args.network], reward=RewardConfig(sim=args.reward_sim),
+                          init_at_primitive=not args.plain_init)
+
+
+def load_primitive(path: Path):
+    from graspgf_drake.score.checkpoint import load_score_model
+    from graspgf_drake.score.primitive import PrimitivePolicy
+    model, _ = load_score_model(path, device="cpu")
+    return PrimitivePolicy(model, jit=True)
+
+
+def evaluate_policy(model, venv, episodes: int) -> list[dict]:
+    """Run ``episodes`` episodes (rounded up to a multiple of the envs) with the mean action."""
+    out = []
+    obs = venv.reset()
+    per_env = math.ceil(episodes / venv.num_envs)
+    counts = np.zeros(venv.num_envs, int)
+    while (counts < per_env).any():
+        act, _ = model.predict(obs, deterministic=True)
+        obs, _, dones, infos = venv.step(act)
+        for i in np.flatnonzero(dones):
+            if counts[i] < per_env:
+                out.append({"success": bool(infos[i].get("is_success", False)),
+                            "lift_height": float(infos[i].get("lift_height", 0.0)),
+                            "posture": float(infos[i].get("posture", float("nan"))),
+                            "object": infos[i].get("object")})
+            counts[i] += 1
+    return out
+
+
+def export_policy(model, config, path: Path) -> None:
+    """The actor alone (config + fp16 weights, no critic, no optimizer: ~3 MB for the cpu network)
+    for :class:`systems.residual_policy.ResidualPolicy`."""
+    from graspgf_drake.residual.sb3_policy import export_actor
+    export_actor(model.policy, config, path, num_timesteps=int(model.num_timesteps))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m graspgf_drake.residual.train", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, default=REPO / "datasets" / "grasps" / "train.npz", help="training grasps .npz")
+    ap.add_argument("--eval-data", type=Path, default=None, help="held-out grasps .npz (default: held-out objects of --data)")
+    ap.add_argument("--holdout-objects", type=int, default=6, help="objects of --data kept for evaluation without --eval-data")
+    ap.add_argument("--objects", type=int, default=0, help="use only the first N training objects (0: all)")
+    ap.add_argument("--out", type=Path, default=Path("out/residual"))
+    ap.add_argument("--resume", action="store_true", help="continue from OUT/last.zip (+ last.state.pt)")
+    ap.add_argument("--checkpoint", type=Path, default=REPO / "checkpoints" / "graspgf_primitive.pt",
+                    help="GraspGF primitive (score network) checkpoint")
+    ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
+    ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
+    ap.add_argument("--n-envs", type=int, default=max(1, os.cpu_count() or 1), help="rollout workers")
+    ap.add_argument("--eval-envs", type=int, default=2)
+    ap.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
+    ap.add_argument("--ray-address", default=None, help="Ray cluster (needs the Ray vector env of issue 12)")
+    ap.add_argument("--total-steps", type=int, default=1_000_000, help="agent steps (all envs together)")
+    ap.add_argument("--max-minutes", type=float, default=0.0, help="stop (with a checkpoint) after this wall time")
+    ap.add_argument("--eval-every", type=int, default=10, help="iterations between held-out evaluations (0: never)")
+    ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--checkpoint-every", type=int, default=5, help="iterations between checkpoints")
+    ap.add_argument("--network", choices=("cpu", "released", "tiny"), default="cpu",
+                    help="cpu: PointNet 3-64-128-256 on 256 points (default); released: 3-64-128-512-1024 on 1024")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--baseline", choices=("ppo", "ppo_goal"), default=None,
+                      help="ppo: from scratch (fingertip distance + rise + success); ppo_goal: J* as goal input")
+    mode.add_argument("--no-scale", action="store_true", help="ablation w/o a^s: a = a^p + a^r")
+    mode.add_argument("--no-residual", action="store_true", help="ablation w/o a^r: a = a^p * a^s")
+    ap.add_argument("--plain-init", action="store_true", help="the paper's plain init instead of starting at a^p")
+    ap.add_argument("--reward-sim", choices=("released", "paper"), default="released",
+                    help="r_sim normalisation: released (0.1, /(0.05*18)) or paper (0.09, sign)")
+    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--kl-target", type=float, default=0.016)
+    ap.add_argument("--n-steps", type=int, default=50)
+    ap.add_argument("--batch-size", type=int, default=64)
+    ap.add_argument("--n-epochs", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads of the learner")
+    ap.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if args.ray_address:
+        ap.error("--ray-address: the Ray vector env (issue 12) is not in this tree yet; use --n-envs")
+    if not args.data.exists():
+        ap.error(f"--data {args.data} does not exist")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+    torch.set_num_threads(args.threads)
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from graspgf_drake.grasps import dataset as dsio
+    from graspgf_drake.residual.callbacks import ConstantLR, KLAdaptiveLR, TrainingMonitor, set_rng_state
+    from graspgf_drake.residual.config import ResidualConfig
+    from graspgf_drake.residual.plots import plot_curves, wilson
+    from graspgf_drake.residual.sb3_policy import ResidualActorCriticPolicy
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    state = None
+    if args.resume:
+        if not (out / "last.zip").exists():
+            ap.error(f"--resume: no checkpoint {out / 'last.zip'}")
+        state = torch.load(out / "last.state.pt", weights_only=False)
+        config = ResidualConfig.from_dict(state["config"])
+        run_args = state["args"]
+        for k in ("data", "eval_data", "holdout_objects", "objects", "seed", "network"):  # the run's own
+            setattr(args, k, type(getattr(args, k))(run_args[k]) if run_args[k] is not None else None)
+    else:
+        config = residual_config(args)
+    ds = dsio.load(args.data)
+    names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+    if args.eval_data is None and args.holdout_objects > 0 and len(names) > args.holdout_objects:
+        train_names, eval_names, eval_data = names[:-args.holdout_objects], names[-args.holdout_objects:], args.data
+    else:
+        train_names, eval_data = names, args.eval_data
+        eval_names = [str(n) for n in dsio.load(eval_data).object_names] if eval_data else []
+    if args.objects:
+        train_names = train_names[:args.objects]
+    it0 = state["iteration"] if state else 0
+    seed = args.seed + 7919 * it0  # a resumed run draws new episodes, reproducibly
+    primitive = load_primitive(args.checkpoint) if config.uses_primitive else None
+    fingertip = config.mode == "ppo"
+    venv = make_vec_env(str(args.data), train_names, args.n_envs, args, seed, "train", fingertip)
+    env = VecMonitor(ResidualVecEnv(venv, config, primitive, seed=seed))
+    eval_env = None
+    if args.eval_every and eval_names:
+        ev = make_vec_env(str(eval_data), eval_names, min(args.eval_envs, len(eval_names)), args, seed + 555,
+                          "test", fingertip)
+        eval_env = ResidualVecEnv(ev, config, primitive, seed=seed + 555)
+
+    if state:
+        model = PPO.load(out / "last.zip", env=env, device="cpu")
+        set_rng_state(state["rng"])
+        env.venv.rng.bit_generator.state = state["vec_rng"]
+    else:
+        model = PPO(ResidualActorCriticPolicy, env, learning_rate=ConstantLR(args.lr), n_steps=args.n_steps,
+                    batch_size=args.batch_size, n_epochs=args.n_epochs, gamma=0.99, gae_lambda=0.95, clip_range=0.2,
+                    ent_coef=0.0, vf_coef=2.0, max_grad_norm=1.0, normalize_advantage=True, seed=args.seed,
+                    device="cpu", verbose=0, policy_kwargs={"residual_config": config})
+    kl = KLAdaptiveLR(target=args.kl_target)
+    eval_csv = out / "eval.csv"
+
+    def evaluate(iteration: int) -> None:
+        res = evaluate_policy(model, eval_env, args.eval_episodes)
+        k, n = sum(r["success"] for r in res), len(res)
+        lo, hi = wilson(k, n)
+        new = not eval_csv.exists()
+        with open(eval_csv, "a") as f:
+            if new:
+                f.write("iteration,timesteps,split,episodes,successes,success,ci_lo,ci_hi,mean_rise\n")
+            f.write(f"{iteration},{model.num_timesteps},heldout,{n},{k},{k / max(n, 1):.3f},{lo:.3f},{hi:.3f},"
+                    f"{np.mean([r['lift_height'] for r in res]):.4f}\n")
+        plot_curves(out, title=f"{config.mode} ({args.network})")
+
+    def state_extra() -> dict:
+        export_policy(model, config, out / "policy.pt")
+        plot_curves(out, title=f"{config.mode} ({args.network})")
+        return {"config": config.to_dict(), "args": {k: (str(v) if isinstance(v, Path) else v)
+                                                      for k, v in vars(args).items()},
+                "vec_rng": env.venv.rng.bit_generator.state}
+
+    mon = TrainingMonitor(out, args.total_steps, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
+                          evaluate=evaluate if eval_env is not None else None, state_extra=state_extra,
+                          progress=not args.no_progress, kl_cb=kl, start_iteration=it0)
+    if state:
+        mon.t_env, mon.t_learn, mon.t_other = state.get("t_env", 0.0), state.get("t_learn", 0.0), state.get("t_other", 0.0)
+    (out / "run.json").write_text(json.dumps({"config": config.to_dict(), "argv": sys.argv[1:] if argv is None else argv,
+                                              "train_objects": train_names, "eval_objects": eval_names,
+                                              "eval_data": str(eval_data) if eval_data else None}, indent=1))
+    callbacks = [kl, mon]
+    if args.max_minutes:
+        from stable_baselines3.common.callbacks import BaseCallback
+        deadline = time.time() + 60 * args.max_minutes
+
+        class _Deadline(BaseCallback):
+            def _on_step(self) -> bool:
+                return time.time() < deadline
+        callbacks.append(_Deadline())
+    remaining = max(0, args.total_steps - model.num_timesteps)
+    try:
+        model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=state is None,
+                    progress_bar=False)
+    finally:
+        env.close()
+        if eval_env is not None:
+            eval_env.close()
+    wall = mon.t_env + mon.t_learn + mon.t_other
+    print(f"done: {model.num_timesteps} agent steps; env {mon.t_env:.0f} s, learner {mon.t_learn:.0f} s "
+          f"({mon.t_learn / max(wall, 1e-9):.0%}), other {mon.t_other:.0f} s; out {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,216 @@
+"""The residual policy (issue 17): action composition, reward terms, KL-adaptive lr, PPO update,
+resume, initialisation at the primitive, and the trained-policy path in the task Diagram."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from graspgf_drake.residual import rewards
+from graspgf_drake.residual.callbacks import ConstantLR, adapt_lr, save_checkpoint, set_rng_state
+from graspgf_drake.residual.composition import compose_action
+from graspgf_drake.residual.config import NETWORKS, ResidualConfig, RewardConfig
+from graspgf_drake.residual.observation import build_obs, cloud_in_wrist
+
+TINY = ResidualConfig(network=NETWORKS["tiny"])
+
+
+# --- action composition -------------------------------------------------------------------------
+def test_compose_action_by_hand():
+    ap = np.array([0.5, -1.0, 0.2] + [0.0] * 15)
+    s = np.array([2.0, 0.5, -1.0] + [1.0] * 15)
+    r = np.array([0.1, 0.2, 0.0] + [0.3] * 15)
+    a = compose_action(np.concatenate([s, r]), ap, "full")
+    np.testing.assert_allclose(a[:4], [1.0, -0.3, -0.2, 0.3])  # 0.5*2+0.1=1.1 -> clipped to 1
+    np.testing.assert_allclose(compose_action(r, ap, "no_scale")[:3], [0.6, -0.8, 0.2])
+    np.testing.assert_allclose(compose_action(s, ap, "no_residual")[:3], [1.0, -0.5, -0.2])
+    np.testing.assert_allclose(compose_action(np.full(18, 3.0), None, "ppo"), np.ones(18))
+    batch = compose_action(np.stack([np.concatenate([s, r])] * 2), np.stack([ap] * 2), "full")
+    assert batch.shape == (2, 18)
+
+
+# --- rewards ------------------------------------------------------------------------------------
+def test_r_sim_released_and_paper_by_hand():
+    ap = np.zeros(18)
+    ap[:3] = [1.0, -0.5, 0.0]
+    dq = np.zeros(18)
+    dq[:3] = [0.05, 0.02, 0.04]
+    # released: 0.1 * (0.05 * 1/(1+1e-5) + 0.02 * (-0.5/(0.5+1e-5)) + 0) / (0.05 * 18)
+    want = 0.1 * (0.05 / (1 + 1e-5) - 0.02 * 0.5 / (0.5 + 1e-5)) / 0.9
+    assert rewards.r_sim(ap, dq) == pytest.approx(want, rel=1e-12)
+    assert rewards.r_sim(ap, dq, RewardConfig(sim="paper")) == pytest.approx(0.09 * (0.05 - 0.02))
+    assert list(rewards.r_sim_due(np.array([1, 5, 10, 49, 50]), 5)) == [False, True, True, False, True]
+
+
+def test_terminal_and_combined_rewards_by_hand():
+    cfg = RewardConfig()
+    np.testing.assert_allclose(rewards.r_terminal([True, False, False], [0.2, 0.04, -0.01], cfg), [1.0, 0.02, 0.0])
+    # tick rewards: dense 0.01 everywhere; env 1 ends with success (-> 1), env 2 ends failed with 4 cm rise
+    r = rewards.combine([0.01, 0.01, 0.01], [False, True, True], [False, True, False], [0.0, 0.2, 0.04], cfg)
+    np.testing.assert_allclose(r, [0.01, 1.0, 0.01 + 0.02])
+
+
+def test_baseline_rewards_by_hand():
+    tips = np.zeros((1, 5, 3))
+    pts = np.array([[[0.0, 0.0, 0.1], [0.0, 0.3, 0.0]]])
+    assert rewards.fingertip_distance(tips, pts)[0] == pytest.approx(0.1)
+    assert rewards.r_distance(tips, pts, RewardConfig(distance=2.0))[0] == pytest.approx(-0.2)
+    j, g = np.zeros(18), np.full(18, 0.5)
+    assert rewards.r_goal(j, g, RewardConfig(goal=0.1)) == pytest.approx(-0.05)
+
+
+def test_kl_adaptive_rule():
+    assert adapt_lr(3e-4, 0.05) == pytest.approx(2e-4)
+    assert adapt_lr(3e-4, 0.001) == pytest.approx(4.5e-4)
+    assert adapt_lr(3e-4, 0.016) == pytest.approx(3e-4)
+    assert adapt_lr(1e-5, 1.0) == pytest.approx(1e-5) and adapt_lr(1e-2, 0.0) == pytest.approx(1e-2)
+
+
+def test_observation_layout_and_wrist_frame():
+    # wrist at (1, 0, 0), turned 90 deg about z: the world point (1, 1, 0) is at +x in the wrist frame
+    c = np.cos(np.pi / 4)
+    pose = np.array([[1.0, 0, 0, c, 0, 0, c]])
+    np.testing.assert_allclose(cloud_in_wrist(np.array([[[1.0, 1.0, 0.0]]]), pose), [[[1.0, 0, 0]]], atol=1e-12)
+    cloud = np.random.default_rng(0).uniform(-0.1, 0.1, (1, 100, 3))
+    hist = np.repeat(np.array([[0, 0, 0.0, 1, 0, 0, 0]]), 5, 0)[None]
+    x = build_obs(np.full((1, 18), 2.0), np.zeros((1, 4)), hist, cloud, np.arange(10)[None], np.full((1, 18), 0.3))
+    assert x.shape == (1, 18 + 4 + 35 + 18 + 30) and x.dtype == np.float32
+    assert x[0, :18].max() == 1.0  # clipped
+    np.testing.assert_allclose(x[0, 57:75], 0.3)
+    np.testing.assert_allclose(x[0, 75:].reshape(10, 3), cloud[0, :10], rtol=1e-6)
+
+
+# --- a tiny env (no Drake): the task env's dict observations, 5-tick episodes ----------------
+class FakeTaskEnv(gym.Env):
+    def __init__(self, horizon=5, n_cloud=64):
+        from graspgf_drake.task.observation import observation_space
+        spaces = dict(observation_space().spaces)
+        spaces["cloud"] = gym.spaces.Box(-np.inf, np.inf, (n_cloud, 3), np.float32)
+        self.observation_space = gym.spaces.Dict(spaces)
+        self.action_space = gym.spaces.Box(-1, 1, (18,), np.float32)
+        self.horizon, self.n_cloud = horizon, n_cloud
+        self.q = np.zeros(18, np.float32)
+
+    def _obs(self):
+        rng = self.np_random
+        hist = np.repeat(np.array([[0.1, 0.0, 0.2, 1, 0, 0, 0]], np.float32), 5, 0)
+        return {"joints": self.q.copy(), "underactuated": np.zeros(4, np.float32), "wrist_history": hist,
+                "cloud": rng.uniform(-0.05, 0.05, (self.n_cloud, 3)).astype(np.float32),
+                "progress": np.array([self.t / self.horizon], np.float32)}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t, self.q = 0, np.zeros(18, np.float32)
+        return self._obs(), {"goal_joints": np.full(18, 0.2)}
+
+    def step(self, action):
+        self.t += 1
+        self.q = np.clip(self.q + 0.1 * np.asarray(action, np.float32), -1, 1)
+        done = self.t >= self.horizon
+        info = {"goal_joints": np.full(18, 0.2)}
+        if done:
+            info.update(is_success=bool(self.q[0] > 0.2), lift_height=float(max(self.q[0], 0) * 0.1))
+        return self._obs(), 0.0, done, False, info
+
+
+def fake_primitive(joints, clouds, pos, quat):
+    a = np.zeros((np.asarray(joints).shape[0], 18))
+    a[:, 0] = 1.0
+    a[:, 1] = -0.5
+    return a
+
+
+def _tiny_ppo(config=TINY, n_envs=2, seed=0):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from graspgf_drake.residual.sb3_policy import ResidualActorCriticPolicy
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    venv = DummyVecEnv([lambda: FakeTaskEnv() for _ in range(n_envs)])
+    env = VecMonitor(ResidualVecEnv(venv, config, fake_primitive if config.uses_primitive else None, seed=seed))
+    return PPO(ResidualActorCriticPolicy, env, learning_rate=ConstantLR(3e-4), n_steps=10, batch_size=8, n_epochs=2,
+               vf_coef=2.0, ent_coef=0.0, max_grad_norm=1.0, seed=seed, device="cpu",
+               policy_kwargs={"residual_config": config})
+
+
+def test_vec_env_composes_and_pays_r_sim():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    env = ResidualVecEnv(DummyVecEnv([lambda: FakeTaskEnv()]), TINY, fake_primitive)
+    obs = env.reset()
+    assert obs.shape == (1, TINY.obs_dim)
+    np.testing.assert_allclose(obs[0, 57:75], fake_primitive(np.zeros((1, 18)), 0, 0, 0)[0])
+    out = np.concatenate([np.ones(18), np.zeros(18)])[None]  # a^s = 1, a^r = 0: a = a^p
+    rs = []
+    for _ in range(5):
+        obs, r, done, info = env.step(out)
+        rs.append(r[0])
+    assert done[0]
+    # tick 5 is the last: q[0] = 0.5 > 0.2 -> success replaces r_sim
+    assert rs[:4] == [0.0] * 4 and rs[4] == pytest.approx(1.0)
+    np.testing.assert_allclose(info[0]["primitive_action"][:2], [1.0, -0.5])
+
+
+def test_one_ppo_update_changes_the_weights():
+    model = _tiny_ppo()
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.learn(total_timesteps=20)
+    after = model.policy.state_dict()
+    changed = [k for k in before if not torch.equal(before[k], after[k])]
+    assert any(k.startswith("action_net") for k in changed)
+    assert any(k.startswith("features_extractor.encoder") for k in changed)
+    assert any(k.startswith("mlp_extractor.critic") for k in changed)
+
+
+def test_initialisation_reproduces_the_primitive():
+    from graspgf_drake.residual.sb3_policy import make_policy
+    for mode in ("full", "no_scale", "no_residual"):
+        cfg = ResidualConfig(mode=mode, network=NETWORKS["tiny"])
+        x = torch.rand(3, cfg.obs_dim) * 2 - 1
+        out = make_policy(cfg).mean_action(x).numpy()
+        ap = np.random.default_rng(1).uniform(-1, 1, (3, 18))
+        np.testing.assert_allclose(compose_action(out, ap, mode), ap, atol=1e-6)
+
+
+def test_resume_restores_optimizer_and_rng(tmp_path):
+    from stable_baselines3 import PPO
+    model = _tiny_ppo()
+    model.learn(total_timesteps=20)
+    save_checkpoint(model, tmp_path / "last", {"vec_rng": model.env.venv.rng.bit_generator.state})
+    want_t, want_np = torch.rand(3), np.random.rand(3)
+    opt_before = model.policy.optimizer.state_dict()
+    state = torch.load(tmp_path / "last.state.pt", weights_only=False)
+    torch.manual_seed(123)
+    np.random.seed(123)
+    resumed = PPO.load(tmp_path / "last.zip", env=_tiny_ppo(seed=5).env, device="cpu")
+    set_rng_state(state["rng"])
+    np.testing.assert_array_equal(torch.rand(3).numpy(), want_t.numpy())
+    np.testing.assert_array_equal(np.random.rand(3), want_np)
+    opt_after = resumed.policy.optimizer.state_dict()
+    assert opt_after["state"].keys() == opt_before["state"].keys() and len(opt_after["state"]) > 0
+    for k, s in opt_before["state"].items():
+        torch.testing.assert_close(opt_after["state"][k]["exp_avg"], s["exp_avg"])
+        assert int(opt_after["state"][k]["step"]) == int(s["step"])
+    assert resumed.num_timesteps == model.num_timesteps
+    resumed.learn(total_timesteps=10, reset_num_timesteps=False)  # and it trains on
+
+
+def test_actor_export_round_trip(tmp_path):
+    from graspgf_drake.residual.sb3_policy import export_actor, load_actor
+    model = _tiny_ppo()
+    model.learn(total_timesteps=20)
+    export_actor(model.policy, TINY, tmp_path / "p.pt")
+    loaded, cfg, _ = load_actor(tmp_path / "p.pt")
+    assert cfg == TINY
+    x = torch.rand(2, TINY.obs_dim) * 2 - 1
+    torch.testing.assert_close(loaded.mean_action(x), model.policy.mean_action(x), atol=2e-2, rtol=1e-2)  # fp16
+
+
+def test_train_cli_help():
+    from graspgf_drake.residual.train import build_parser
+    text = build_parser().format_help()
+    for flag in ("--resume", "--baseline", "--no-scale", "--no-residual", "--n-envs", "--network"):
+        assert flag in text

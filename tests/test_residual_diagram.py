@@ -1,0 +1,86 @@
+"""The residual policy in the task Diagram: a^p from the GraspGFPrimitive port, once per tick; at
+initialisation the full policy reproduces the primitive's episode exactly; registry and checkpoint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graspgf_drake import hand_description as hd
+from graspgf_drake.grasps import dataset as dsio
+from graspgf_drake.objects import ObjectLibrary
+from graspgf_drake.residual.config import ResidualConfig
+from graspgf_drake.scenario import Scenario
+from graspgf_drake.task.sampler import EpisodeSampler
+from graspgf_drake.task.scripted import power_grasp_posture
+from systems.episode import GraspEpisode
+from systems.graspgf_primitive import GraspGFPrimitivePolicy
+from systems.residual_policy import DEFAULT_PRIMITIVE, ResidualPolicy
+
+OBJ = "cylinder_002"  # the demo object
+pytestmark = pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no primitive checkpoint")
+
+
+@pytest.fixture(scope="module")
+def spec(tmp_path_factory):
+    lib = ObjectLibrary(cache_dir=tmp_path_factory.mktemp("objects"))
+    obj = lib.get(OBJ)
+    q = np.array([0.5, 0.5, -0.5, 0.5])
+    ds = dsio.GraspDataset(joints=power_grasp_posture()[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=q[None], object_index=np.zeros(1, np.int64), object_names=np.array([OBJ]),
+                           object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]), clouds=obj.cloud[None])
+    _, _, s = EpisodeSampler(ds, {OBJ: obj}).sample(np.random.default_rng(0), OBJ)
+    return obj, s
+
+
+class Recording(ResidualPolicy):
+    """Records (a^p from the port, the action) per tick."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.seen = []
+
+    def __call__(self, obs):
+        a = super().__call__(obs)
+        self.seen.append((obs.primitive_action, a))
+        return a
+
+
+def _run(policy, obj, spec, ticks=12):
+    ep = GraspEpisode(Scenario(), obj, policy=policy)
+    ep.reset(spec)
+    for _ in range(ticks):
+        ep.step()
+    return ep
+
+
+def test_residual_at_init_reproduces_the_primitive_in_the_diagram(spec):
+    obj, s = spec
+    init = ResidualPolicy.at_initialisation(ResidualConfig())
+    res = Recording(init.policy, init.config, init.primitive)
+    seen = res.seen
+    ep = _run(res, obj, s)
+    assert ep.gd.policy.primitive_system is not None  # wired by add_policy through `primitive`
+    assert ep.gd.policy.primitive_system.calls == 12 and ep.gd.policy_system.calls == 12
+    for ap, a in seen:
+        assert ap is not None
+        np.testing.assert_allclose(a, np.clip(ap, -1, 1), atol=1e-6)
+    prim = _run(GraspGFPrimitivePolicy(res.primitive.model), obj, s)
+    np.testing.assert_allclose(ep.observation().joints, prim.observation().joints, atol=1e-9)
+    assert not np.allclose(ep.observation().joints, hd.open_hand(), atol=1e-3)  # the hand did move
+
+
+def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
+    from graspgf_drake.residual.sb3_policy import export_actor, make_policy as make_sb3
+    from systems.policies import POLICIES, make_policy
+    obj, s = spec
+    cfg = ResidualConfig()
+    export_actor(make_sb3(cfg), cfg, tmp_path / "policy.pt")
+    assert {"residual", "ppo", "ppo_goal"} <= set(POLICIES)
+    pol = make_policy("residual", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "policy.pt")
+    ep = _run(pol, obj, s, ticks=3)
+    assert ep.gd.policy.primitive_system.calls == 3
+    with pytest.raises(FileNotFoundError):
+        make_policy("ppo", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "missing.pt")
