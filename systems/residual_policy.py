@@ -22,7 +22,7 @@ from graspgf_drake import hand_description as hd
 from graspgf_drake.residual.composition import compose_action
 from graspgf_drake.residual.config import ResidualConfig
 from graspgf_drake.residual.observation import build_obs, draw_subset
-from graspgf_drake.residual.sb3_policy import load_actor, make_policy
+from graspgf_drake.residual.sb3_policy import load_actor, make_policy, traced_actor
 from graspgf_drake.task.observation import Observation
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,10 +31,12 @@ DEFAULT_PRIMITIVE = REPO / "checkpoints" / "graspgf_primitive.pt"
 
 
 class ResidualPolicy:
-    def __init__(self, policy, config: ResidualConfig, primitive=None, seed: int = 0):
+    def __init__(self, policy, config: ResidualConfig, primitive=None, seed: int = 0, jit: bool = True):
         if config.uses_primitive and primitive is None:
             raise ValueError(f"a {config.mode!r} residual policy needs the GraspGF primitive")
         self.policy = policy.eval()
+        # batch-1 actor: a frozen trace (the weights are fixed; build a new ResidualPolicy after training)
+        self._actor = traced_actor(self.policy, config.obs_dim) if jit else None
         self.config = config
         self.primitive = primitive if config.uses_primitive else None
         self.rng = np.random.default_rng(seed)
@@ -80,7 +82,8 @@ class ResidualPolicy:
         x = build_obs(obs.joints_normalised[None], obs.underactuated_normalised[None], obs.wrist_history[None],
                       obs.cloud[None], self._subset, extra)
         with torch.inference_mode():
-            out = self.policy.mean_action(torch.from_numpy(x))[0].numpy()
+            xt = torch.from_numpy(x)
+            out = (self._actor(xt) if self._actor is not None else self.policy.mean_action(xt))[0].numpy()
         return compose_action(out, ap, self.config.mode)
 
 

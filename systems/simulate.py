@@ -10,7 +10,9 @@ closes the hand, then the paper's lift test decides success. Policies: ``primiti
 score network alone, a^p as the action every tick, from ``--checkpoint``: the paper's "w/o RL"),
 ``primitive_timed`` (a^p over the last 25 ticks only: GraspGF's "how" with a fixed "when", until
 the residual policy exists), ``scripted`` (straight-line close to the grasp's joints over the last
-25 ticks: a privileged baseline), ``auto`` (the default: primitive_timed when a checkpoint exists,
+25 ticks: a privileged baseline), ``residual`` / ``ppo`` / ``ppo_goal`` (policies trained by
+``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default
+checkpoints/residual/<name>.pt; ``residual`` is GraspGF's full method), ``auto`` (the default: primitive_timed when a checkpoint exists,
 else scripted). Until the residual policy exists, ``auto`` gates a^p in time because a^p from the
 first tick closes the fingers during the approach and knocks most objects over (measured success
 of ``primitive`` 3-10 %, of ``primitive_timed`` 33-40 %; see the README).
@@ -46,11 +48,11 @@ def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
     return ds
 
 
-def make_policy(kind: str, checkpoint: Path, task):
+def make_policy(kind: str, checkpoint: Path, task, residual_checkpoint: Path | None = None):
     from systems.policies import make_policy as make
-    if kind == "auto":  # no residual policy yet: a^p with a fixed "when" (see the module docstring)
+    if kind == "auto":  # a^p with a fixed "when" until a trained residual beats it (see the module docstring)
         kind = "primitive_timed" if checkpoint.exists() else "scripted"
-    return kind, make(kind, checkpoint, task=task)
+    return kind, make(kind, checkpoint, task=task, residual_checkpoint=residual_checkpoint)
 
 
 def main(argv=None) -> int:
@@ -60,7 +62,10 @@ def main(argv=None) -> int:
     ap.add_argument("--object", default=DEFAULT_OBJECT, help=f"object name (default {DEFAULT_OBJECT})")
     ap.add_argument("--seed", type=int, default=0, help="episode seed (trajectory, placement, grasp)")
     ap.add_argument("--grasps", type=Path, default=DEFAULT_GRASPS, help="grasp data set .npz")
-    ap.add_argument("--policy", choices=("auto", "primitive", "primitive_timed", "scripted"), default="auto")
+    ap.add_argument("--policy", choices=("auto", "primitive", "primitive_timed", "scripted", "residual", "ppo", "ppo_goal"),
+                    default="auto", help="residual / ppo / ppo_goal: a policy trained by graspgf_drake.residual.train")
+    ap.add_argument("--residual-checkpoint", type=Path, default=None,
+                    help="trained policy for --policy residual/ppo/ppo_goal (default checkpoints/residual/<name>.pt)")
     ap.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="GraspGF checkpoint")
     ap.add_argument("--patterns", choices=("train", "test"), default="test", help="trajectory pattern split")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
@@ -90,7 +95,10 @@ def main(argv=None) -> int:
     sampler = EpisodeSampler(ds, {args.object: obj}, pattern_split=args.patterns, mix=False, task=demo_task)
     rng = np.random.default_rng(args.seed)
     name, grasp, spec = sampler.sample(rng, args.object)
-    kind, policy = make_policy(args.policy, args.checkpoint, scenario.task)
+    try:
+        kind, policy = make_policy(args.policy, args.checkpoint, scenario.task, args.residual_checkpoint)
+    except FileNotFoundError as e:
+        ap.error(str(e))
 
     meshcat = None
     if args.meshcat or args.html:

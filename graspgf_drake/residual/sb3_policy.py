@@ -129,3 +129,36 @@ def make_policy(cfg: ResidualConfig) -> ResidualActorCriticPolicy:
     return ResidualActorCriticPolicy(gym.spaces.Box(-1.0, 1.0, (cfg.obs_dim,)),
                                      gym.spaces.Box(-bound, bound, (cfg.out_dim,)), lambda _: 3e-4,
                                      residual_config=cfg)
+
+
+class ActorMean(nn.Module):
+    """obs (B, obs_dim) -> the deterministic output (B, out_dim): features, actor branch, action_net."""
+
+    def __init__(self, policy: ResidualActorCriticPolicy):
+        super().__init__()
+        self.features = policy.pi_features_extractor
+        self.actor = policy.mlp_extractor.actor
+        self.point_dim = policy.mlp_extractor.point_dim
+        self.action_net = policy.action_net
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        f = self.features(obs)
+        return self.action_net(self.actor(f[:, :self.point_dim], f[:, self.point_dim:]))
+
+
+def traced_actor(policy: ResidualActorCriticPolicy, obs_dim: int):
+    """A frozen TorchScript trace of :class:`ActorMean` at batch 1 (~1.5x faster than eager on one
+    core), checked against the eager module; the eager module if tracing fails."""
+    import warnings
+    mod = ActorMean(policy).eval()
+    x = torch.rand(1, obs_dim) * 2 - 1
+    try:
+        with torch.inference_mode(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            tr = torch.jit.freeze(torch.jit.trace(mod, (x,), check_trace=False))
+            if not torch.allclose(tr(x), mod(x), atol=1e-5, rtol=1e-4):
+                raise RuntimeError("traced actor disagrees with the eager one")
+        return tr
+    except Exception as e:  # noqa: BLE001
+        warnings.warn(f"residual actor: TorchScript trace failed ({e}); running eagerly")
+        return mod
