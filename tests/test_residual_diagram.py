@@ -84,3 +84,39 @@ def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
     assert ep.gd.policy.primitive_system.calls == 3
     with pytest.raises(FileNotFoundError):
         make_policy("ppo", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("mode", ["full", "ppo", "ppo_goal"])
+def test_vec_env_on_the_task_env(spec, mode):
+    """The residual VecEnv over the real GraspEnv: the baselines' info (fingertip distance) and the
+    goal input, r_sim from the real joints, a^p batched from the checkpoint."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graspgf_drake.residual.config import NETWORKS
+    from graspgf_drake.residual.env_wrappers import TaskInfoWrapper
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    from systems.grasp_env import GraspEnv
+    obj, s = spec
+    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
+                           clouds=obj.cloud[None])
+    cfg = ResidualConfig(mode=mode, network=NETWORKS["tiny"])
+    prim = ResidualPolicy.at_initialisation(ResidualConfig()).primitive if cfg.uses_primitive else None
+    venv = DummyVecEnv([lambda: TaskInfoWrapper(GraspEnv(ds, {OBJ: obj}), fingertip_distance=mode == "ppo")])
+    env = ResidualVecEnv(venv, cfg, prim)
+    obs = env.reset()
+    assert obs.shape == (1, cfg.obs_dim) and np.all(np.abs(obs) <= 1)
+    if mode == "ppo_goal":
+        np.testing.assert_allclose(obs[0, 57:75], np.clip(hd.normalise_joints(s.goal_joints), -1, 1), atol=1e-6)
+    act = np.concatenate([np.ones(18), np.zeros(18)])[None] if mode == "full" else np.zeros((1, 18))
+    rs = []
+    for _ in range(5):
+        obs, r, done, info = env.step(act)
+        rs.append(float(r[0]))
+    if mode == "ppo":
+        assert 0.0 < info[0]["fingertip_distance"] < 0.5 and rs[-1] == pytest.approx(-info[0]["fingertip_distance"])
+    elif mode == "ppo_goal":
+        assert all(r < 0 for r in rs)
+    else:
+        assert rs[:4] == [0.0] * 4 and rs[4] > 0  # r_sim on tick 5: the joints moved along a^p
