@@ -24,8 +24,8 @@ pytestmark = pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no
 
 
 @pytest.fixture(scope="module")
-def spec(tmp_path_factory):
-    lib = ObjectLibrary(cache_dir=tmp_path_factory.mktemp("objects"))
+def spec(object_cache):
+    lib = ObjectLibrary(cache_dir=object_cache)
     obj = lib.get(OBJ)
     q = np.array([0.5, 0.5, -0.5, 0.5])
     ds = dsio.GraspDataset(joints=power_grasp_posture()[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
@@ -86,7 +86,8 @@ def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
         make_policy("ppo", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "missing.pt")
 
 
-@pytest.mark.parametrize("mode", ["full", "ppo", "ppo_goal"])
+@pytest.mark.parametrize("mode", ["full", pytest.param("ppo", marks=pytest.mark.slow),
+                                  pytest.param("ppo_goal", marks=pytest.mark.slow)])
 def test_vec_env_on_the_task_env(spec, mode):
     """The residual VecEnv over the real GraspEnv: the baselines' info (fingertip distance) and the
     goal input, r_sim from the real joints, a^p batched from the checkpoint."""

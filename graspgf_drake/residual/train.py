@@ -246,7 +246,7 @@ def main(argv=None) -> int:
                           progress=not args.no_progress, kl_cb=kl, start_iteration=it0)
     if state:
         mon.t_env, mon.t_learn, mon.t_other = state.get("t_env", 0.0), state.get("t_learn", 0.0), state.get("t_other", 0.0)
-    (out / "run.json").write_text(json.dumps({"config": config.to_dict(), "argv": sys.argv[1:] if argv is None else argv,
+    (out / ("run.json" if state is None else f"run_resume_{it0}.json")).write_text(json.dumps({"config": config.to_dict(), "argv": sys.argv[1:] if argv is None else argv,
                                               "train_objects": train_names, "eval_objects": eval_names,
                                               "eval_data": str(eval_data) if eval_data else None}, indent=1))
     callbacks = [kl, mon]
