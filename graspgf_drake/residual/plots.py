@@ -32,7 +32,7 @@ def plot_curves(out: Path, title: str = "") -> Path:
     import matplotlib.pyplot as plt
     out = Path(out)
     prog, ev = _read(out / "progress.csv"), _read(out / "eval.csv")
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     if prog:
         x = np.array([float(r["timesteps"]) for r in prog])
         y = np.array([float(r["success_recent"]) for r in prog])
@@ -51,6 +51,16 @@ def plot_curves(out: Path, title: str = "") -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title or out.name)
+    if prog:
+        x = np.array([float(r["timesteps"]) for r in prog])
+        rew = np.array([float(r["ep_reward"]) for r in prog])
+        k = min(10, len(rew))
+        ax2.plot(x, rew, alpha=0.3, label="per iteration")
+        ax2.plot(x[k - 1:], np.convolve(rew, np.ones(k) / k, mode="valid"), label=f"mean of {k}")
+        ax2.set_xlabel("agent steps")
+        ax2.set_ylabel("episode reward (train rollouts)")
+        ax2.grid(alpha=0.3)
+        ax2.legend(fontsize=8)
     fig.tight_layout()
     path = out / "success.png"
     fig.savefig(path, dpi=100)
