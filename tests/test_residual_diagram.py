@@ -86,8 +86,7 @@ def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
         make_policy("ppo", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "missing.pt")
 
 
-@pytest.mark.parametrize("mode", ["full", pytest.param("ppo", marks=pytest.mark.slow),
-                                  pytest.param("ppo_goal", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("mode", ["full", "ppo", "ppo_goal"])
 def test_vec_env_on_the_task_env(spec, mode):
     """The residual VecEnv over the real GraspEnv: the baselines' info (fingertip distance) and the
     goal input, r_sim from the real joints, a^p batched from the checkpoint."""
