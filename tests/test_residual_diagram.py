@@ -120,3 +120,27 @@ def test_vec_env_on_the_task_env(spec, mode):
         assert all(r < 0 for r in rs)
     else:
         assert rs[:4] == [0.0] * 4 and rs[4] > 0  # r_sim on tick 5: the joints moved along a^p
+
+
+def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
+    """The trainer end to end on one env (dummy VecEnv): one PPO iteration, a checkpoint, a resumed
+    second iteration continuing the counters, and the exported actor loads into ResidualPolicy."""
+    import csv
+
+    from graspgf_drake.residual.train import main
+    obj, s = spec
+    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
+                           clouds=obj.cloud[None])
+    data = dsio.save(ds, tmp_path / "g.npz")
+    out = tmp_path / "run"
+    common = ["--data", str(data), "--out", str(out), "--cache-dir", str(object_cache), "--n-envs", "1",
+              "--vec", "dummy", "--network", "tiny", "--eval-every", "0", "--no-progress", "--holdout-objects", "0"]
+    assert main(common + ["--total-steps", "50"]) == 0
+    assert (out / "last.zip").exists() and (out / "last.state.pt").exists() and (out / "success.png").exists()
+    assert main(common + ["--total-steps", "100", "--resume"]) == 0
+    rows = list(csv.DictReader(open(out / "progress.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
+    pol = ResidualPolicy.from_checkpoint(out / "policy.pt")
+    assert pol.config.network.points == 64 and pol.primitive is not None

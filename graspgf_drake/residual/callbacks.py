@@ -118,6 +118,11 @@ class TrainingMonitor(BaseCallback):
             from tqdm import tqdm
             self._bar = tqdm(total=self.total, initial=self.model.num_timesteps, unit="step", dynamic_ncols=True)
         self._ep_reward = np.zeros(self.training_env.num_envs)
+        if self.eval_every and self.evaluate is not None and self.iteration == 0:
+            t = time.perf_counter()
+            self.evaluate(0)  # the initial policy: with the residual initialised at a^p, the primitive itself
+            self.t_other += time.perf_counter() - t
+            self._t_rollout_start = time.perf_counter()
 
     def _on_rollout_start(self) -> None:
         now = time.perf_counter()
