@@ -144,3 +144,27 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
     pol = ResidualPolicy.from_checkpoint(out / "policy.pt")
     assert pol.config.network.points == 64 and pol.primitive is not None
+
+
+def test_primitive_in_workers_matches_the_batched_one(spec):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graspgf_drake.residual.config import NETWORKS
+    from graspgf_drake.residual.env_wrappers import PrimitiveObsWrapper
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    from systems.grasp_env import GraspEnv
+    obj, s = spec
+    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
+                           clouds=obj.cloud[None])
+    cfg = ResidualConfig(network=NETWORKS["tiny"])
+    main_env = ResidualVecEnv(DummyVecEnv([lambda: GraspEnv(ds, {OBJ: obj})]), cfg,
+                              ResidualPolicy.at_initialisation(ResidualConfig()).primitive)
+    work_env = ResidualVecEnv(DummyVecEnv([lambda: PrimitiveObsWrapper(GraspEnv(ds, {OBJ: obj}), str(DEFAULT_PRIMITIVE))]),
+                              cfg, None)
+    main_env.venv.seed(3)
+    work_env.venv.seed(3)  # the same episode in both
+    a, b = main_env.reset(), work_env.reset()
+    assert work_env.primitive_calls == 0
+    np.testing.assert_allclose(a[0, 57:75], b[0, 57:75], atol=1e-4)

@@ -46,3 +46,33 @@ class TaskInfoWrapper(gym.Wrapper):
         if self.fingertip_distance:
             info["fingertip_distance"] = self._distance()
         return obs, reward, terminated, truncated, info
+
+
+class PrimitiveObsWrapper(gym.Wrapper):
+    """Computes a^p in the worker (batch 1, TorchScript) and adds it to the observation as
+    ``primitive_action`` (18): the alternative to batching a^p in the main process
+    (:class:`graspgf_drake.residual.vec_env.ResidualVecEnv` uses it when present), for many fast
+    workers where one serial batched call would make the main process the bottleneck."""
+
+    def __init__(self, env: gym.Env, checkpoint: str):
+        super().__init__(env)
+        from graspgf_drake.score.checkpoint import load_score_model
+        from graspgf_drake.score.primitive import PrimitivePolicy
+        model, _ = load_score_model(checkpoint, device="cpu")
+        self.primitive = PrimitivePolicy(model, jit=True)
+        spaces = dict(env.observation_space.spaces)
+        spaces["primitive_action"] = gym.spaces.Box(-1.0, 1.0, (18,), np.float32)
+        self.observation_space = gym.spaces.Dict(spaces)
+
+    def _add(self, obs: dict) -> dict:
+        o = self.env.unwrapped.last_obs  # radians and W, as the task env built them
+        a = self.primitive(o.joints, o.cloud, o.wrist_pose[:3], o.wrist_pose[3:])
+        return dict(obs, primitive_action=np.asarray(a, dtype=np.float32).reshape(-1))
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return self._add(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._add(obs), reward, terminated, truncated, info

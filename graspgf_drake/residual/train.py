@@ -41,20 +41,22 @@ class EnvFactory:
     """Picklable: builds one worker's GraspEnv (its own objects) wrapped for the residual trainer."""
 
     def __init__(self, data: str, names: list[str], cache_dir: str, seed: int, fingertip_distance: bool,
-                 pattern_split: str, scenario: str | None):
+                 pattern_split: str, scenario: str | None, primitive_checkpoint: str | None = None):
         self.data, self.names, self.cache_dir, self.seed = data, names, cache_dir, seed
         self.fingertip_distance, self.pattern_split, self.scenario = fingertip_distance, pattern_split, scenario
+        self.primitive_checkpoint = primitive_checkpoint
 
     def __call__(self):
         import torch
         torch.set_num_threads(1)
-        from graspgf_drake.residual.env_wrappers import TaskInfoWrapper
+        from graspgf_drake.residual.env_wrappers import PrimitiveObsWrapper, TaskInfoWrapper
         from graspgf_drake.scenario import load_scenario
         from systems.grasp_env import make_env_fn
         scenario = load_scenario(Path(self.scenario) if self.scenario else None)
         env = make_env_fn(self.data, self.names, self.cache_dir, self.seed, scenario=scenario,
                           pattern_split=self.pattern_split, max_cached_diagrams=max(8, len(self.names)))()
-        return TaskInfoWrapper(env, fingertip_distance=self.fingertip_distance)
+        env = TaskInfoWrapper(env, fingertip_distance=self.fingertip_distance)
+        return PrimitiveObsWrapper(env, self.primitive_checkpoint) if self.primitive_checkpoint else env
 
 
 def split_objects(names: list[str], n: int) -> list[list[str]]:
@@ -63,11 +65,12 @@ def split_objects(names: list[str], n: int) -> list[list[str]]:
     return [names[i::n] for i in range(n)]
 
 
-def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, pattern_split: str, fingertip: bool):
+def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, pattern_split: str, fingertip: bool,
+                 primitive_checkpoint: str | None = None):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
     groups = split_objects(names, n_envs)
     fns = [EnvFactory(data, groups[i % len(groups)], str(args.cache_dir), seed + 1000 * i, fingertip, pattern_split,
-                      str(args.scenario) if args.scenario else None) for i in range(n_envs)]
+                      str(args.scenario) if args.scenario else None, primitive_checkpoint) for i in range(n_envs)]
     if args.vec == "dummy" or n_envs == 1:
         return DummyVecEnv(fns)
     return SubprocVecEnv(fns, start_method="forkserver")
@@ -129,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--n-envs", type=int, default=max(1, os.cpu_count() or 1), help="rollout workers")
     ap.add_argument("--eval-envs", type=int, default=2)
     ap.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
+    ap.add_argument("--primitive-in", choices=("main", "workers"), default="main",
+                    help="where a^p is computed: one batched call in the main process (default) or per worker")
     ap.add_argument("--ray-address", default=None, help="Ray cluster (needs the Ray vector env of issue 12)")
     ap.add_argument("--total-steps", type=int, default=1_000_000, help="agent steps (all envs together)")
     ap.add_argument("--max-minutes", type=float, default=0.0, help="stop (with a checkpoint) after this wall time")
@@ -200,14 +205,16 @@ def main(argv=None) -> int:
         train_names = train_names[:args.objects]
     it0 = state["iteration"] if state else 0
     seed = args.seed + 7919 * it0  # a resumed run draws new episodes, reproducibly
-    primitive = load_primitive(args.checkpoint) if config.uses_primitive else None
+    in_workers = config.uses_primitive and args.primitive_in == "workers"
+    primitive = load_primitive(args.checkpoint) if config.uses_primitive and not in_workers else None
+    worker_ckpt = str(args.checkpoint) if in_workers else None
     fingertip = config.mode == "ppo"
-    venv = make_vec_env(str(args.data), train_names, args.n_envs, args, seed, "train", fingertip)
+    venv = make_vec_env(str(args.data), train_names, args.n_envs, args, seed, "train", fingertip, worker_ckpt)
     env = VecMonitor(ResidualVecEnv(venv, config, primitive, seed=seed))
     eval_env = None
     if args.eval_every and eval_names:
         ev = make_vec_env(str(eval_data), eval_names, min(args.eval_envs, len(eval_names)), args, seed + 555,
-                          "test", fingertip)
+                          "test", fingertip, worker_ckpt)
         eval_env = ResidualVecEnv(ev, config, primitive, seed=seed + 555)
 
     if state:

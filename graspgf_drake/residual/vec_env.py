@@ -4,7 +4,8 @@
 :func:`graspgf_drake.task.observation.to_gym_observation` makes them). Per step it
 
 * computes a^p for all envs at once (``primitive``: a
-  :class:`graspgf_drake.score.primitive.PrimitivePolicy`, cloud and wrist pose in W);
+  :class:`graspgf_drake.score.primitive.PrimitivePolicy`, cloud and wrist pose in W), or takes it
+  from the workers' observations (``primitive_action``, :class:`.env_wrappers.PrimitiveObsWrapper`);
 * turns the network output into the task action (:func:`.composition.compose_action`);
 * pays r_sim every ``sim_every``-th tick from J_{t+1} - J_t and that tick's a^p, and at the end
   success (replacing the rest) or lambda_h * rise (:mod:`.rewards`), or the baselines' terms;
@@ -32,8 +33,8 @@ ACTION_BOUND = 5.0  # |a^s|, |a^r| bound of the net's action space (the composed
 class ResidualVecEnv(VecEnvWrapper):
     def __init__(self, venv: VecEnv, config: ResidualConfig, primitive=None, seed: int = 0):
         self.config = config
-        if config.uses_primitive and primitive is None:
-            raise ValueError(f"mode {config.mode!r} needs the GraspGF primitive")
+        if config.uses_primitive and primitive is None and "primitive_action" not in venv.observation_space.spaces:
+            raise ValueError(f"mode {config.mode!r} needs the GraspGF primitive (here or in the workers)")
         self.primitive = primitive
         obs_space = gym.spaces.Box(-1.0, 1.0, (config.obs_dim,), np.float32)
         bound = ACTION_BOUND if config.uses_primitive else 1.0
@@ -58,6 +59,8 @@ class ResidualVecEnv(VecEnvWrapper):
     def _primitive(self, obs: dict) -> np.ndarray:
         if not self.config.uses_primitive:
             return np.zeros((self.num_envs, N_ACT))
+        if "primitive_action" in obs:  # computed in the workers (env_wrappers.PrimitiveObsWrapper)
+            return np.asarray(obs["primitive_action"], dtype=float)
         self.primitive_calls += 1
         wp = np.asarray(obs["wrist_history"], dtype=float)[:, -1]
         return np.asarray(self.primitive(joints_from_normalised(obs["joints"]), np.asarray(obs["cloud"], float),
