@@ -105,7 +105,7 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=500)
     ap.add_argument("--reps", type=int, default=20, help="minibatches per network")
     ap.add_argument("--envs", type=int, default=100, help="envs per PPO iteration for the per-iteration estimate")
-    ap.add_argument("--networks", nargs="+", default=["cpu", "released"])
+    ap.add_argument("--networks", nargs="+", default=["cpu", "small", "released"])
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} thread(s)")

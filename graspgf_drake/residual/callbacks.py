@@ -172,7 +172,7 @@ class TrainingMonitor(BaseCallback):
         self.iter_success, self.iter_reward = [], []
         if self._bar is not None:
             self._bar.set_postfix(it=self.iteration, success=f"{recent:.2f}", steps_s=f"{sps:.1f}",
-                                  learn=f"{self.t_learn / max(wall, 1e-9):.0%}", lr=f"{self.model.lr_schedule(1.0):.1e}")
+                                  learn=f"{self.t_learn / max(self.t_env + self.t_learn + self.t_other, 1e-9):.0%}", lr=f"{self.model.lr_schedule(1.0):.1e}")
         if self.eval_every and self.evaluate is not None and self.iteration % self.eval_every == 0:
             self.evaluate(self.iteration)
         if self.checkpoint_every and self.iteration % self.checkpoint_every == 0:

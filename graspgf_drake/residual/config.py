@@ -36,6 +36,9 @@ class NetworkConfig:
 NETWORKS = {
     "cpu": NetworkConfig(points=256, channels=(64, 128, 256)),
     "released": NetworkConfig(points=1024, channels=(64, 128, 512, 1024)),
+    # ~3x cheaper to learn than "cpu" (51 vs 158 ms per 64-minibatch on 1 thread, same run): for a fast env
+    "small": NetworkConfig(points=256, channels=(32, 64, 128), point_hidden=256, state_hidden=(256, 256, 256),
+                           head_hidden=(256, 256)),
     "tiny": NetworkConfig(points=64, channels=(16, 32), point_hidden=32, state_hidden=(32,), head_hidden=(32,)),
 }
 
