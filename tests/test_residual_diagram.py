@@ -1,0 +1,170 @@
+"""The residual policy in the task Diagram: a^p from the GraspGFPrimitive port, once per tick; at
+initialisation the full policy reproduces the primitive's episode exactly; registry and checkpoint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graspgf_drake import hand_description as hd
+from graspgf_drake.grasps import dataset as dsio
+from graspgf_drake.objects import ObjectLibrary
+from graspgf_drake.residual.config import ResidualConfig
+from graspgf_drake.scenario import Scenario
+from graspgf_drake.task.sampler import EpisodeSampler
+from graspgf_drake.task.scripted import power_grasp_posture
+from systems.episode import GraspEpisode
+from systems.graspgf_primitive import GraspGFPrimitivePolicy
+from systems.residual_policy import DEFAULT_PRIMITIVE, ResidualPolicy
+
+OBJ = "cylinder_002"  # the demo object
+pytestmark = pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no primitive checkpoint")
+
+
+@pytest.fixture(scope="module")
+def spec(object_cache):
+    lib = ObjectLibrary(cache_dir=object_cache)
+    obj = lib.get(OBJ)
+    q = np.array([0.5, 0.5, -0.5, 0.5])
+    ds = dsio.GraspDataset(joints=power_grasp_posture()[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=q[None], object_index=np.zeros(1, np.int64), object_names=np.array([OBJ]),
+                           object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]), clouds=obj.cloud[None])
+    _, _, s = EpisodeSampler(ds, {OBJ: obj}).sample(np.random.default_rng(0), OBJ)
+    return obj, s
+
+
+class Recording(ResidualPolicy):
+    """Records (a^p from the port, the action) per tick."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.seen = []
+
+    def __call__(self, obs):
+        a = super().__call__(obs)
+        self.seen.append((obs.primitive_action, a))
+        return a
+
+
+def _run(policy, obj, spec, ticks=12):
+    ep = GraspEpisode(Scenario(), obj, policy=policy)
+    ep.reset(spec)
+    for _ in range(ticks):
+        ep.step()
+    return ep
+
+
+def test_residual_at_init_reproduces_the_primitive_in_the_diagram(spec):
+    obj, s = spec
+    init = ResidualPolicy.at_initialisation(ResidualConfig())
+    res = Recording(init.policy, init.config, init.primitive)
+    seen = res.seen
+    ep = _run(res, obj, s)
+    assert ep.gd.policy.primitive_system is not None  # wired by add_policy through `primitive`
+    assert ep.gd.policy.primitive_system.calls == 12 and ep.gd.policy_system.calls == 12
+    for ap, a in seen:
+        assert ap is not None
+        np.testing.assert_allclose(a, np.clip(ap, -1, 1), atol=1e-6)
+    prim = _run(GraspGFPrimitivePolicy(res.primitive.model), obj, s)
+    np.testing.assert_allclose(ep.observation().joints, prim.observation().joints, atol=1e-9)
+    assert not np.allclose(ep.observation().joints, hd.open_hand(), atol=1e-3)  # the hand did move
+
+
+def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
+    from graspgf_drake.residual.sb3_policy import export_actor, make_policy as make_sb3
+    from systems.policies import POLICIES, make_policy
+    obj, s = spec
+    cfg = ResidualConfig()
+    export_actor(make_sb3(cfg), cfg, tmp_path / "policy.pt")
+    assert {"residual", "ppo", "ppo_goal"} <= set(POLICIES)
+    pol = make_policy("residual", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "policy.pt")
+    ep = _run(pol, obj, s, ticks=3)
+    assert ep.gd.policy.primitive_system.calls == 3
+    with pytest.raises(FileNotFoundError):
+        make_policy("ppo", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("mode", ["full", "ppo", "ppo_goal"])
+def test_vec_env_on_the_task_env(spec, mode):
+    """The residual VecEnv over the real GraspEnv: the baselines' info (fingertip distance) and the
+    goal input, r_sim from the real joints, a^p batched from the checkpoint."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graspgf_drake.residual.config import NETWORKS
+    from graspgf_drake.residual.env_wrappers import TaskInfoWrapper
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    from systems.grasp_env import GraspEnv
+    obj, s = spec
+    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
+                           clouds=obj.cloud[None])
+    cfg = ResidualConfig(mode=mode, network=NETWORKS["tiny"])
+    prim = ResidualPolicy.at_initialisation(ResidualConfig()).primitive if cfg.uses_primitive else None
+    venv = DummyVecEnv([lambda: TaskInfoWrapper(GraspEnv(ds, {OBJ: obj}), fingertip_distance=mode == "ppo")])
+    env = ResidualVecEnv(venv, cfg, prim)
+    obs = env.reset()
+    assert obs.shape == (1, cfg.obs_dim) and np.all(np.abs(obs) <= 1)
+    if mode == "ppo_goal":
+        np.testing.assert_allclose(obs[0, 57:75], np.clip(hd.normalise_joints(s.goal_joints), -1, 1), atol=1e-6)
+    act = np.concatenate([np.ones(18), np.zeros(18)])[None] if mode == "full" else np.zeros((1, 18))
+    rs = []
+    for _ in range(5):
+        obs, r, done, info = env.step(act)
+        rs.append(float(r[0]))
+    if mode == "ppo":
+        assert 0.0 < info[0]["fingertip_distance"] < 0.5 and rs[-1] == pytest.approx(-info[0]["fingertip_distance"])
+    elif mode == "ppo_goal":
+        assert all(r < 0 for r in rs)
+    else:
+        assert rs[:4] == [0.0] * 4 and rs[4] > 0  # r_sim on tick 5: the joints moved along a^p
+
+
+def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
+    """The trainer end to end on one env (dummy VecEnv): one PPO iteration, a checkpoint, a resumed
+    second iteration continuing the counters, and the exported actor loads into ResidualPolicy."""
+    import csv
+
+    from graspgf_drake.residual.train import main
+    obj, s = spec
+    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
+                           clouds=obj.cloud[None])
+    data = dsio.save(ds, tmp_path / "g.npz")
+    out = tmp_path / "run"
+    common = ["--data", str(data), "--out", str(out), "--cache-dir", str(object_cache), "--n-envs", "1",
+              "--vec", "dummy", "--network", "tiny", "--eval-every", "0", "--no-progress", "--holdout-objects", "0"]
+    assert main(common + ["--total-steps", "50"]) == 0
+    assert (out / "last.zip").exists() and (out / "last.state.pt").exists() and (out / "success.png").exists()
+    assert main(common + ["--total-steps", "100", "--resume"]) == 0
+    rows = list(csv.DictReader(open(out / "progress.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
+    pol = ResidualPolicy.from_checkpoint(out / "policy.pt")
+    assert pol.config.network.points == 64 and pol.primitive is not None
+
+
+def test_primitive_in_workers_matches_the_batched_one(spec):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graspgf_drake.residual.config import NETWORKS
+    from graspgf_drake.residual.env_wrappers import PrimitiveObsWrapper
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    from systems.grasp_env import GraspEnv
+    obj, s = spec
+    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
+                           clouds=obj.cloud[None])
+    cfg = ResidualConfig(network=NETWORKS["tiny"])
+    main_env = ResidualVecEnv(DummyVecEnv([lambda: GraspEnv(ds, {OBJ: obj})]), cfg,
+                              ResidualPolicy.at_initialisation(ResidualConfig()).primitive)
+    work_env = ResidualVecEnv(DummyVecEnv([lambda: PrimitiveObsWrapper(GraspEnv(ds, {OBJ: obj}), str(DEFAULT_PRIMITIVE))]),
+                              cfg, None)
+    main_env.venv.seed(3)
+    work_env.venv.seed(3)  # the same episode in both
+    a, b = main_env.reset(), work_env.reset()
+    assert work_env.primitive_calls == 0
+    np.testing.assert_allclose(a[0, 57:75], b[0, 57:75], atol=1e-4)
