@@ -316,3 +316,26 @@ def test_deployment_modules_import_one_way():
 
     for m in graph:
         visit(m, [])
+
+
+def test_deployment_runs_the_learned_residual_policy_on_memq(setup):
+    """The committed residual policy (on a^p from the committed primitive) drives the deployed hand
+    over LCM (memq://) against the hardware simulator: every command finite and inside the limits,
+    no message refused, the lifecycle reaches the grasp phase."""
+    from systems.deploy_supervisor import Phase
+    from systems.loopback import Loopback
+    from systems.residual_policy import DEFAULT_RESIDUAL, ResidualPolicy
+    if not DEFAULT_RESIDUAL.exists():
+        pytest.skip(f"no residual checkpoint at {DEFAULT_RESIDUAL}")
+    scenario, obj, task = setup
+    policy = ResidualPolicy.from_checkpoint()
+    lb = Loopback(scenario, obj, task, policy, lcm=DrakeLcm("memq://"))
+    lift_end = (len(task.tracker_poses(scenario.policy_dt)) - 1) * scenario.policy_dt
+    lb.run_until(lift_end + 0.05)
+    rt = lb.runtime()
+    assert rt.mode is Mode.ACTIVE and rt.monitor.rejections == []
+    assert rt.lifecycle.phase in (Phase.APPROACH, Phase.GRASPED)  # the policy ran the grasping phase
+    q = np.array([c[1] for c in lb.hand_commands])
+    assert len(q) > 50 and np.all(np.isfinite(q))
+    assert np.all(q >= hd.ACTUATED_LOWER - 1e-6) and np.all(q <= hd.ACTUATED_UPPER + 1e-6)
+    assert np.ptp(q, axis=0).max() > 0.05  # the learned policy moved the fingers
