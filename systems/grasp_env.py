@@ -49,6 +49,7 @@ class GraspEnv(gym.Env):
         self.episode: GraspEpisode | None = None
         self.last_obs: Observation | None = None
         self.info: dict = {}
+        self.simulation_failures = 0  # episodes ended because the plant diverged (see step)
 
     def _episode_for(self, name: str) -> GraspEpisode:
         if name in self._episodes:
@@ -78,15 +79,23 @@ class GraspEnv(gym.Env):
             raise ActionError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ActionError("action contains NaN or infinite values; the state was not changed")
-        self.last_obs = self.episode.step(a)
-        terminated = self.episode.ticks >= self.task.horizon
-        reward = 0.0
         info = dict(self.info)
-        if terminated:
-            result = self.episode.lift_test()
-            reward = task_reward(result.success, result.lift_height, self.task)
-            info.update(result.summary())
-            info["is_success"] = result.success
+        try:
+            self.last_obs = self.episode.step(a)
+            terminated = self.episode.ticks >= self.task.horizon
+            reward = 0.0
+            if terminated:
+                result = self.episode.lift_test()
+                reward = task_reward(result.success, result.lift_height, self.task)
+                info.update(result.summary())
+                info["is_success"] = result.success
+        except RuntimeError as e:
+            # The plant diverged (Drake refuses non-finite poses): end the episode as a failure with
+            # the last good observation; reset() restores the Diagram's state. Counted, not hidden.
+            self.simulation_failures += 1
+            info.update(is_success=False, simulation_failed=f"{type(e).__name__}: {e}"[:300],
+                        simulation_failures=self.simulation_failures)
+            return to_gym_observation(self.last_obs, self.task.horizon), 0.0, True, False, info
         return to_gym_observation(self.last_obs, self.task.horizon), reward, terminated, False, info
 
 

@@ -1,6 +1,7 @@
 """Run one simulated human-assisting grasp and print its outcome.
 
-    python -m systems.simulate                       # default object, scripted or GraspGF policy
+    python -m systems.simulate                       # default object, the scripted closer
+    python -m systems.simulate --policy primitive_timed   # the GraspGF primitive with a fixed 'when'
     python -m systems.simulate --object box_000 --seed 3 --html out/grasp.html
     python -m systems.simulate --scenario scenarios/ur10e.yaml --meshcat
 
@@ -12,10 +13,11 @@ score network alone, a^p as the action every tick, from ``--checkpoint``: the pa
 the residual policy exists), ``scripted`` (straight-line close to the grasp's joints over the last
 25 ticks: a privileged baseline), ``residual`` / ``ppo`` / ``ppo_goal`` (policies trained by
 ``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default
-checkpoints/residual/<name>.pt; ``residual`` is GraspGF's full method), ``auto`` (the default: primitive_timed when a checkpoint exists,
-else scripted). Until the residual policy exists, ``auto`` gates a^p in time because a^p from the
-first tick closes the fingers during the approach and knocks most objects over (measured success
-of ``primitive`` 3-10 %, of ``primitive_timed`` 33-40 %; see the README).
+checkpoints/residual/<name>.pt; ``residual`` is GraspGF's full method), ``auto`` (the default:
+``scripted``). ``auto`` will pick the residual policy once a trained one beats the privileged
+closer; today no learned policy does on the paper's task (docs/results.md: primitive 3-20 %,
+primitive_timed 27-50 %, scripted 73-80 %; on the demo object primitive_timed fails for seeds 0-3),
+so the demo shows the simulated grasp and lift with the scripted closer and names it.
 """
 
 from __future__ import annotations
@@ -50,8 +52,8 @@ def ensure_grasps(path: Path, name: str, cache_dir: Path) -> dsio.GraspDataset:
 
 def make_policy(kind: str, checkpoint: Path, task, residual_checkpoint: Path | None = None):
     from systems.policies import make_policy as make
-    if kind == "auto":  # a^p with a fixed "when" until a trained residual beats it (see the module docstring)
-        kind = "primitive_timed" if checkpoint.exists() else "scripted"
+    if kind == "auto":  # the privileged closer until a trained residual beats it (see the module docstring)
+        kind = "scripted"
     return kind, make(kind, checkpoint, task=task, residual_checkpoint=residual_checkpoint)
 
 

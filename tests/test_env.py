@@ -107,3 +107,21 @@ def test_vectorised_workers_are_deterministic(lib, grasp_file):
         assert not np.array_equal(o1["wrist_history"][0], o1["wrist_history"][1])
     finally:
         venv.close()
+
+
+def test_a_diverged_plant_ends_the_episode_as_a_counted_failure(env, monkeypatch):
+    """Drake refusing a non-finite pose mid-episode ends that episode (no success, reward 0, the
+    last good observation, the error in info) instead of killing a training worker; reset works."""
+    obs, info = env.reset(seed=3)
+
+    def diverge(action=None):
+        raise RuntimeError("SceneGraph encountered a non-finite value (e.g., NaN or infinity) on a pose input port")
+
+    monkeypatch.setattr(env.episode, "step", diverge)
+    obs2, reward, terminated, truncated, info2 = env.step(np.zeros(18, np.float32))
+    assert terminated and reward == 0.0 and not info2["is_success"]
+    assert "non-finite" in info2["simulation_failed"] and info2["simulation_failures"] >= 1
+    np.testing.assert_array_equal(obs2["joints"], obs["joints"])
+    monkeypatch.undo()
+    env.reset(seed=4)
+    assert env.step(np.zeros(18, np.float32))[2] is False

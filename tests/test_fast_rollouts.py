@@ -48,6 +48,6 @@ def test_cpp_wrist_path_matches_the_python_wrist_command(one_object):
 def test_fast_yaml_is_the_paper_task_with_a_larger_step():
     fast, paper = load_scenario("floating_wrist_fast.yaml"), load_scenario("floating_wrist.yaml")
     assert fast.task == paper.task and fast.friction == paper.friction and fast.policy_dt == paper.policy_dt
-    assert fast.time_step == pytest.approx(1 / 240) and fast.wrist_playback == "joint_trajectory"
+    assert fast.time_step == pytest.approx(1 / 480) and fast.wrist_playback == "joint_trajectory"
     with pytest.raises(ScenarioError, match="wrist_playback"):
         load_scenario(None, wrist_playback="teleport")

@@ -142,3 +142,15 @@ def test_manifest_counts_grasps_objects_and_yield(tmp_path):
     assert m["lift_tests_passed"] == 5 and m["lift_tests"] == 15 and m["no_verified_grasp"] == ["cone_000"]
     assert m["categories"]["box"]["grasps"] == 4 and "cone_000" in (tmp_path / "MANIFEST.md").read_text()
     assert manifest.main([str(tmp_path / "missing")]) == 1
+
+
+def test_synthesis_redoes_objects_whose_grasps_left_the_data_file(tmp_path):
+    """The progress file says an object kept grasps but the .npz is gone: it is not "done"."""
+    import json
+    from graspgf_drake.grasps.synthesize import SplitWriter
+    out = tmp_path / "demo.npz"
+    (tmp_path / "demo.npz.progress.json").write_text(json.dumps({"objects": {
+        "cylinder_002": {"n_kept": 3}, "cone_000": {"n_kept": 0}}}))
+    w = SplitWriter(out)
+    assert not w.done("cylinder_002") and w.done("cone_000")
+    w.close()

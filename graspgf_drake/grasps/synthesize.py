@@ -173,9 +173,12 @@ class SplitWriter:
             self._lock = None
 
     def done(self, name: str) -> bool:
-        """Processed already; an object that failed with an error is tried again on a rerun."""
+        """Processed already; an object that failed with an error is tried again on a rerun, and so
+        is one whose kept grasps are not in the data file (e.g. the .npz was deleted or replaced)."""
         entry = self.progress["objects"].get(name)
-        return entry is not None and not entry.get("error")
+        if entry is None or entry.get("error"):
+            return False
+        return entry.get("n_kept", 0) == 0 or len(self.ds.grasps_of(name)) > 0
 
     def add(self, result: dict) -> None:
         kept = result["kept"]
