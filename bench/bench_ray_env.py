@@ -43,6 +43,18 @@ def run_episodes(venv, episodes: int, horizon: int) -> tuple[int, float]:
     return steps, time.perf_counter() - t0
 
 
+def _close(venv) -> None:
+    """Close even after a failed step: SubprocVecEnv.close() waits for every pending reply, and a
+    worker that crashed sends none (it would hang), so its processes are terminated instead."""
+    procs = getattr(venv, "processes", None)
+    if procs is not None and venv.waiting:
+        for p in procs:
+            p.terminate()
+        venv.closed = True
+        return
+    venv.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -52,7 +64,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--episodes", type=int, default=2, help="episodes per worker, backend and round")
     ap.add_argument("--rounds", type=int, default=2)
-    ap.add_argument("--config", default="step-4ms", choices=list(CONFIGS))
+    ap.add_argument("--config", default="step-2ms", choices=list(CONFIGS))
     ap.add_argument("--ray-address", default=None, help="a Ray cluster to use instead of a local Ray")
     args = ap.parse_args()
 
@@ -89,7 +101,7 @@ def main() -> None:
                 loads.append(os.getloadavg())
     finally:
         for venv in envs.values():
-            venv.close()
+            _close(venv)
     rate = {k: n / t for k, (n, t) in total.items()}
     print(f"{args.config}, {args.workers} workers, {len(names)} objects, {horizon}-tick episodes with the lift "
           f"test; {total['subproc'][0]} agent steps per backend over {args.rounds} rounds "

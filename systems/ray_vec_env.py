@@ -168,8 +168,10 @@ class RayVecEnv(VecEnv):
         try:
             observation_space, action_space = ray.get(self.actors[0].spaces.remote(), timeout=self.start_timeout_s)
             ray.get([a.pid.remote() for a in self.actors], timeout=self.start_timeout_s)
-        except (GetTimeoutError, RayActorError):
+        except (GetTimeoutError, RayActorError):  # a factory that fails, or no free CPUs
             self._kill_all()
+            if self._owns_ray:
+                ray.shutdown()
             raise
         self._last_obs: list[Any] = [None] * n
         super().__init__(n, observation_space, action_space)

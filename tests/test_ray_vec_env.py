@@ -46,6 +46,8 @@ class CountEnv(gym.Env):
         return np.array([self.t, self.offset], np.float32)
 
     def step(self, action):
+        if not np.all(np.isfinite(action)):
+            raise ValueError("bad action")
         self.t += 1
         term = self.t >= self.horizon
         trunc = self.truncate_at is not None and self.t >= self.truncate_at and not term
@@ -137,6 +139,11 @@ def test_killed_worker_is_replaced_and_stepping_continues(local_ray):
         obs, rew, done, infos = venv.step(np.zeros((2, 1), np.float32))
         assert done.tolist() == [True, False] and infos[0]["worker_restarted"] is True
         assert infos[0]["terminal_observation"][0] == 6 and obs[0, 0] == 0 and obs[1, 0] == 3
+
+        # an error of the env's own code is no death: it reaches the caller, nothing is replaced
+        with pytest.raises(ValueError, match="bad action"):
+            venv.step(np.full((2, 1), np.nan, np.float32))
+        assert venv.restarts == [1, 1]
     finally:
         venv.close()
 
