@@ -6,6 +6,7 @@ One local Ray of 2 CPUs for the whole module (starting Ray costs seconds). Skipp
 
 import shutil
 import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -176,16 +177,28 @@ def test_local_ray_started_and_shut_down_by_the_vec_env():
     assert not ray.is_initialized()
 
 
-@pytest.mark.skipif(not DEMO.exists() or not (OBJECTS / "cylinder_002").exists(),
-                    reason="needs the demo grasp set and its object in /work/main")
+def _copy_demo(dst: Path, tries: int = 30) -> Path:
+    """Copy the demo grasp set; another job may be rewriting it (atomically) at this moment."""
+    for _ in range(tries):
+        try:
+            shutil.copy(DEMO, dst)
+            return dst
+        except FileNotFoundError:
+            time.sleep(1.0)
+    pytest.skip(f"{DEMO} is missing (being regenerated?)")
+
+
+@pytest.mark.skipif(not DEMO.parent.exists() or not OBJECTS.exists(),
+                    reason="needs the demo grasp set and the built object cache of /work/main")
 def test_grasp_env_episode_on_ray_workers(local_ray, tmp_path):
     from graspgf_drake.grasps.dataset import load
     from systems.grasp_env import make_env_fn
-    grasps = tmp_path / "demo.npz"
-    shutil.copy(DEMO, grasps)
+    grasps = _copy_demo(tmp_path / "demo.npz")
     cache = tmp_path / "objects"
     names = [str(n) for n in load(grasps).object_names]
     for n in names:  # the object cache is content-addressed: a copy of the built folders is enough
+        if not (OBJECTS / n / "meta.json").exists():
+            pytest.skip(f"object {n} of the demo set is not built in {OBJECTS}")
         shutil.copytree(OBJECTS / n, cache / n)
     fns = [make_env_fn(str(grasps), names, str(cache), seed=i, pattern_split="test", mix_patterns=False)
            for i in range(2)]
