@@ -21,7 +21,10 @@ Ray: ``address=None`` starts a local Ray (``include_dashboard=False``, ``log_to_
 this process; ``address="auto"`` or ``"ray://host:10001"`` / ``"host:6379"`` joins a cluster. On a
 cluster the workers need this project importable: install it in the nodes' image, or pass
 ``runtime_env={"working_dir": ".", ...}``. Locally the driver's project root is put on the workers'
-``PYTHONPATH`` so that they import the same checkout as the driver.
+``PYTHONPATH`` so that they import the same checkout as the driver. Ray starts its workers at
+niceness 15 (``RAY_worker_niceness``, read by the raylet): on a machine shared with other jobs they
+yield the CPU to them; export ``RAY_worker_niceness=0`` before Ray starts to run them like
+subprocesses.
 """
 
 from __future__ import annotations

@@ -64,6 +64,22 @@ def count_env_fn(**kw):
     return _make
 
 
+def kill_worker(venv, i):
+    """ray.kill the actor of worker i and wait until its process is gone (ray.kill is asynchronous:
+    a call sent right after it may still be served)."""
+    pid = venv.worker_pids()[i]
+    ray.kill(venv.actors[i])
+    for _ in range(300):
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return
+        if state in ("Z", "X"):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"worker {i} (pid {pid}) still alive 30 s after ray.kill")
+
+
 @pytest.fixture(scope="module")
 def local_ray():
     if ray.is_initialized():
@@ -118,7 +134,7 @@ def test_killed_worker_is_replaced_and_stepping_continues(local_ray):
             venv.step(np.zeros((2, 1), np.float32))
         pids = venv.worker_pids()
         old = venv.actors[1]
-        ray.kill(old)  # the worker dies mid-episode
+        kill_worker(venv, 1)  # the worker dies mid-episode
         with pytest.warns(RuntimeWarning, match="worker 1 died"):
             obs, rew, done, infos = venv.step(np.zeros((2, 1), np.float32))
         assert done.tolist() == [False, True]
@@ -134,7 +150,7 @@ def test_killed_worker_is_replaced_and_stepping_continues(local_ray):
         assert obs[:, 0].tolist() == [6, 2] and not done.any()
 
         # a death noticed outside a step (get_attr) is reported at the next step
-        ray.kill(venv.actors[0])
+        kill_worker(venv, 0)
         with pytest.warns(RuntimeWarning, match="worker 0 died"):
             assert venv.get_attr("horizon") == [50, 50]
         obs, rew, done, infos = venv.step(np.zeros((2, 1), np.float32))
@@ -207,10 +223,9 @@ def test_grasp_env_episode_on_ray_workers(local_ray, tmp_path):
         obs = venv.reset()
         assert obs["cloud"].shape == (2, 1024, 3) and obs["joints"].shape == (2, 18)
         horizon = venv.get_attr("task")[0].horizon
-        old = venv.actors[0]
         for k in range(horizon):
             if k == 2:
-                ray.kill(old)  # a Drake worker dies mid-episode: rebuilt from the same factory
+                kill_worker(venv, 0)  # a Drake worker dies mid-episode: rebuilt from the same factory
                 with pytest.warns(RuntimeWarning, match="worker 0 died"):
                     obs, rew, done, infos = venv.step(np.zeros((2, 18), np.float32))
                 assert done.tolist() == [True, False] and infos[0]["worker_restarted"]
