@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
 import math
 import os
@@ -71,6 +72,9 @@ def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, patt
     groups = split_objects(names, n_envs)
     fns = [EnvFactory(data, groups[i % len(groups)], str(args.cache_dir), seed + 1000 * i, fingertip, pattern_split,
                       str(args.scenario) if args.scenario else None, primitive_checkpoint) for i in range(n_envs)]
+    if args.vec == "ray" or args.ray_address:  # Ray actors (local Ray, or the cluster at --ray-address)
+        from systems.vec_envs import make_vec_env as make_backend
+        return make_backend(fns, backend="ray", ray_address=args.ray_address)
     if args.vec == "dummy" or n_envs == 1:
         return DummyVecEnv(fns)
     return SubprocVecEnv(fns, start_method="forkserver")
@@ -131,10 +135,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
     ap.add_argument("--n-envs", type=int, default=max(1, os.cpu_count() or 1), help="rollout workers")
     ap.add_argument("--eval-envs", type=int, default=2)
-    ap.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
+    ap.add_argument("--vec", choices=("subproc", "dummy", "ray"), default="subproc",
+                    help="rollout workers: subprocesses, in-process, or Ray actors (a local Ray unless --ray-address)")
     ap.add_argument("--primitive-in", choices=("main", "workers"), default="main",
                     help="where a^p is computed: one batched call in the main process (default) or per worker")
-    ap.add_argument("--ray-address", default=None, help="Ray cluster (needs the Ray vector env of issue 12)")
+    ap.add_argument("--ray-address", default=None,
+                    help="run the rollout workers as Ray actors on this cluster ('auto' or host:port; pip install -e '.[ray]')")
     ap.add_argument("--total-steps", type=int, default=1_000_000, help="agent steps (all envs together)")
     ap.add_argument("--max-minutes", type=float, default=0.0, help="stop (with a checkpoint) after this wall time")
     ap.add_argument("--eval-every", type=int, default=10, help="iterations between held-out evaluations (0: never)")
@@ -165,8 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
-    if args.ray_address:
-        ap.error("--ray-address: the Ray vector env (issue 12) is not in this tree yet; use --n-envs")
+    if (args.ray_address or args.vec == "ray") and importlib.util.find_spec("ray") is None:
+        ap.error("--vec ray / --ray-address: ray is not installed (pip install -e '.[ray]')")
     if not args.data.exists():
         ap.error(f"--data {args.data} does not exist")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
