@@ -49,6 +49,17 @@ NO_CHECKPOINT = {"scripted"}  # policies that need no checkpoint file
 FOLDER_SPLIT = "folder"
 
 
+def policy_checkpoints(policy: str, path):
+    """(policy, the checkpoint make_policy takes first): the primitive's for learned policies."""
+    from systems.policies import LEARNED
+    return (policy, None) if policy in LEARNED else (policy, path)
+
+
+def learned_checkpoint(policy: str, path):
+    from systems.policies import LEARNED
+    return path if policy in LEARNED else None
+
+
 class EvalError(Exception):
     """A setting that stops the evaluation before it starts (one line, exit 1)."""
 
@@ -96,7 +107,9 @@ class EpisodeRunner:
         from systems.policies import make_policy
         from graspgf_drake.evaluation.noise import WithObservationFilter, WristNoise
 
-        policy = make_policy(method.policy, self.checkpoints.get(method.policy), self.close_steps, task=self.scenario.task)
+        path = self.checkpoints.get(method.policy)
+        policy = make_policy(*policy_checkpoints(method.policy, path), self.close_steps, task=self.scenario.task,
+                             residual_checkpoint=learned_checkpoint(method.policy, path))
         noise = None
         if method.noise:
             noise = WristNoise(method.noise, method.noise, horizon=self.scenario.task.horizon)
@@ -466,8 +479,14 @@ def _main(args, argv) -> int:
         else:
             ck_default = Path(path)
     checkpoints = {}
+    from systems.policies import LEARNED
+    from systems.residual_policy import DEFAULT_RESIDUAL
     for pol in sorted({m.policy for m in methods} - NO_CHECKPOINT):
-        path = ck.get(pol, ck_default)
+        # a learned policy's checkpoint is its own (checkpoints/residual/<name>.pt by default); the
+        # primitive it runs on is the committed one
+        default = (DEFAULT_RESIDUAL if pol == "residual" else DEFAULT_RESIDUAL.with_name(f"{pol}.pt")) \
+            if pol in LEARNED else ck_default
+        path = ck.get(pol, default)
         if not path.is_file():
             raise EvalError(f"policy {pol}: checkpoint {path} does not exist (pass --checkpoint {pol}=PATH)")
         checkpoints[pol] = path
@@ -477,7 +496,8 @@ def _main(args, argv) -> int:
     task = load_scenario(args.scenario).task
     for pol in sorted({m.policy for m in methods}):  # a checkpoint that does not load: one line, here
         try:
-            make_policy(pol, checkpoints.get(pol), args.close_steps, task=task)
+            make_policy(*policy_checkpoints(pol, checkpoints.get(pol)), args.close_steps, task=task,
+                        residual_checkpoint=learned_checkpoint(pol, checkpoints.get(pol)))
         except Exception as e:  # noqa: BLE001 - whatever the policy's loader raises
             raise EvalError(f"policy {pol}: cannot be made from {checkpoints.get(pol)} "
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
