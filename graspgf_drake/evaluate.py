@@ -49,15 +49,11 @@ NO_CHECKPOINT = {"scripted"}  # policies that need no checkpoint file
 FOLDER_SPLIT = "folder"
 
 
-def policy_checkpoints(policy: str, path):
-    """(policy, the checkpoint make_policy takes first): the primitive's for learned policies."""
+def policy_checkpoints(policy: str, path) -> dict:
+    """make_policy's checkpoint arguments: a learned policy's own file is ``residual_checkpoint``
+    (it runs on the committed primitive); the others take ``path`` as their score network."""
     from systems.policies import LEARNED
-    return (policy, None) if policy in LEARNED else (policy, path)
-
-
-def learned_checkpoint(policy: str, path):
-    from systems.policies import LEARNED
-    return path if policy in LEARNED else None
+    return {"checkpoint": None, "residual_checkpoint": path} if policy in LEARNED else {"checkpoint": path}
 
 
 class EvalError(Exception):
@@ -107,9 +103,8 @@ class EpisodeRunner:
         from systems.policies import make_policy
         from graspgf_drake.evaluation.noise import WithObservationFilter, WristNoise
 
-        path = self.checkpoints.get(method.policy)
-        policy = make_policy(*policy_checkpoints(method.policy, path), self.close_steps, task=self.scenario.task,
-                             residual_checkpoint=learned_checkpoint(method.policy, path))
+        policy = make_policy(method.policy, close_steps=self.close_steps, task=self.scenario.task,
+                             **policy_checkpoints(method.policy, self.checkpoints.get(method.policy)))
         noise = None
         if method.noise:
             noise = WristNoise(method.noise, method.noise, horizon=self.scenario.task.horizon)
@@ -479,13 +474,10 @@ def _main(args, argv) -> int:
         else:
             ck_default = Path(path)
     checkpoints = {}
-    from systems.policies import LEARNED
-    from systems.residual_policy import DEFAULT_RESIDUAL
+    from systems.policies import LEARNED, learned_checkpoint
     for pol in sorted({m.policy for m in methods} - NO_CHECKPOINT):
-        # a learned policy's checkpoint is its own (checkpoints/residual/<name>.pt by default); the
-        # primitive it runs on is the committed one
-        default = (DEFAULT_RESIDUAL if pol == "residual" else DEFAULT_RESIDUAL.with_name(f"{pol}.pt")) \
-            if pol in LEARNED else ck_default
+        # a learned policy's checkpoint is its own; the primitive it runs on is the committed one
+        default = learned_checkpoint(pol) if pol in LEARNED else ck_default
         path = ck.get(pol, default)
         if not path.is_file():
             raise EvalError(f"policy {pol}: checkpoint {path} does not exist (pass --checkpoint {pol}=PATH)")
@@ -496,8 +488,7 @@ def _main(args, argv) -> int:
     task = load_scenario(args.scenario).task
     for pol in sorted({m.policy for m in methods}):  # a checkpoint that does not load: one line, here
         try:
-            make_policy(*policy_checkpoints(pol, checkpoints.get(pol)), args.close_steps, task=task,
-                        residual_checkpoint=learned_checkpoint(pol, checkpoints.get(pol)))
+            make_policy(pol, close_steps=args.close_steps, task=task, **policy_checkpoints(pol, checkpoints.get(pol)))
         except Exception as e:  # noqa: BLE001 - whatever the policy's loader raises
             raise EvalError(f"policy {pol}: cannot be made from {checkpoints.get(pol)} "
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None

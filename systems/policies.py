@@ -19,6 +19,13 @@ POLICIES = ("scripted", "primitive", "primitive_timed", "residual", "ppo", "ppo_
 LEARNED = ("residual", "ppo", "ppo_goal")
 
 
+def learned_checkpoint(kind: str) -> Path:
+    """The default checkpoint of a learned policy: checkpoints/residual/policy.pt for ``residual``,
+    checkpoints/residual/<kind>.pt for the baselines."""
+    from systems.residual_policy import DEFAULT_RESIDUAL
+    return DEFAULT_RESIDUAL if kind == "residual" else DEFAULT_RESIDUAL.with_name(f"{kind}.pt")
+
+
 def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None,
                 residual_checkpoint: Path | None = None):
     """The policy called ``kind`` (see the module docstring) for the task ``task`` (default: the paper's)."""
@@ -32,8 +39,8 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
         start = horizon - close_steps if kind == "primitive_timed" else 0
         return GraspGFPrimitivePolicy.from_checkpoint(checkpoint, start_step=start)
     if kind in LEARNED:
-        from systems.residual_policy import DEFAULT_PRIMITIVE, DEFAULT_RESIDUAL, ResidualPolicy
-        path = residual_checkpoint or (DEFAULT_RESIDUAL if kind == "residual" else DEFAULT_RESIDUAL.with_name(f"{kind}.pt"))
+        from systems.residual_policy import DEFAULT_PRIMITIVE, ResidualPolicy
+        path = residual_checkpoint or learned_checkpoint(kind)
         if not Path(path).exists():
             raise FileNotFoundError(f"policy {kind!r}: no checkpoint {path} (python -m graspgf_drake.residual.train)")
         return ResidualPolicy.from_checkpoint(path, checkpoint or DEFAULT_PRIMITIVE)
