@@ -281,23 +281,40 @@ def find_chromium() -> str | None:
     return None
 
 
-def screenshot(html: Path, png: Path, size=(800, 600), time_ms: int = 4000, timeout_s: float = 120.0) -> Path:
-    """Render ``html`` in headless Chromium and save a PNG; ``time_ms`` of virtual time first (a
-    replay plays meanwhile: past its end it shows the last frame). Raises RuntimeError without Chromium."""
+def screenshot(html: Path, png: Path, size=(800, 600), time_ms: int = 4000, timeout_s: float = 60.0,
+               attempts: int = 3) -> Path:
+    """Render ``html`` in headless Chromium and save a PNG, ``time_ms`` of wall time after the page
+    starts loading (a replay plays meanwhile: past its end it shows the last frame; on a loaded
+    machine it may be mid-play). Raises RuntimeError without Chromium or when no try wrote a PNG.
+
+    Why wall time and tries: Chromium's ``--virtual-time-budget`` with software WebGL hung in about
+    one start in three here (Chromium 156, Debian; measured 3 of 8 and 4 of 5 with ``--headless=new``),
+    while ``--timeout`` returned in 2-4 s every time (9 of 9, 4 of them with both cores busy). A try
+    that still hangs is killed after ``timeout_s`` and started again with a fresh profile."""
     exe = find_chromium()
     if exe is None:
         raise RuntimeError("no Chromium found (apt-get install chromium)")
     html, png = Path(html).resolve(), Path(png).resolve()
+    if not html.is_file():
+        raise FileNotFoundError(f"no HTML replay at {html}")
     png.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="graspgf-chromium-") as profile:
-        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-               "--hide-scrollbars", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-               f"--virtual-time-budget={int(time_ms)}", f"--screenshot={png}", html.as_uri()]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
-    if not png.is_file():
-        raise RuntimeError(f"chromium wrote no screenshot (exit {proc.returncode}): {proc.stderr[-2000:]}")
-    return png
+    png.unlink(missing_ok=True)
+    errors = []
+    for attempt in range(max(1, attempts)):
+        with tempfile.TemporaryDirectory(prefix="graspgf-chromium-") as profile:
+            cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                   "--hide-scrollbars", f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
+                   f"--timeout={int(time_ms)}", f"--screenshot={png}", html.as_uri()]
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                errors.append(f"try {attempt + 1}: no answer in {timeout_s:.0f} s")
+                continue
+        if png.is_file() and png.stat().st_size > 0:
+            return png
+        errors.append(f"try {attempt + 1}: exit {proc.returncode}: {proc.stderr[-800:]}")
+    raise RuntimeError("chromium wrote no screenshot of " + str(html) + ":\n" + "\n".join(errors))
 
 
 def main(argv=None) -> int:
@@ -311,7 +328,7 @@ def main(argv=None) -> int:
     ap.add_argument("png", type=Path)
     ap.add_argument("--size", type=int, nargs=2, default=(800, 600), metavar=("W", "H"))
     ap.add_argument("--time-ms", type=int, default=4000,
-                    help="replay time before the shot, ms (past the end: the last frame; default 4000)")
+                    help="wall time after the page starts loading, ms (the replay plays meanwhile; past its end: the last frame; default 4000)")
     ap.add_argument("--colours", type=int, default=0, help="quantise to this many colours (a small PNG); 0: off")
     args = ap.parse_args(argv)
     png = screenshot(args.html, args.png, size=tuple(args.size), time_ms=args.time_ms)

@@ -110,16 +110,23 @@ def test_vec_env_on_the_task_env(spec, mode):
     if mode == "ppo_goal":
         np.testing.assert_allclose(obs[0, 57:75], np.clip(hd.normalise_joints(s.goal_joints), -1, 1), atol=1e-6)
     act = np.concatenate([np.ones(18), np.zeros(18)])[None] if mode == "full" else np.zeros((1, 18))
-    rs = []
+    rs, qs = [], [env._q.copy()]
     for _ in range(5):
         obs, r, done, info = env.step(act)
         rs.append(float(r[0]))
+        qs.append(env._q.copy())
     if mode == "ppo":
         assert 0.0 < info[0]["fingertip_distance"] < 0.5 and rs[-1] == pytest.approx(-info[0]["fingertip_distance"])
     elif mode == "ppo_goal":
         assert all(r < 0 for r in rs)
     else:
-        assert rs[:4] == [0.0] * 4 and rs[4] > 0  # r_sim on tick 5: the joints moved along a^p
+        # r_sim is paid on tick 5 only, from that tick's a^p and the real joint change (its sign is the
+        # plant's: one tick's dJ can lag a^p, so the value, not its sign, is what is checked).
+        from graspgf_drake.residual import rewards
+        assert rs[:4] == [0.0] * 4 and rs[4] != 0.0
+        assert rs[4] == pytest.approx(float(rewards.r_sim(info[0]["primitive_action"], qs[5] - qs[4], cfg.reward,
+                                                          cfg.action_scale)[0]), rel=1e-5, abs=1e-7)
+        assert np.abs(qs[5] - qs[0]).max() > 1e-3  # the joints did move along the composed action
 
 
 def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):

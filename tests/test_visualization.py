@@ -138,3 +138,10 @@ def test_replay_screenshot_is_not_blank(cylinder, tmp_path):
     # The hand's colours are on screen: some strongly saturated pixels (the fingers), not just grey and beige.
     sat = img.max(-1) - img.min(-1)
     assert (sat > 120).mean() > 0.002
+
+
+def test_screenshot_names_a_missing_replay(tmp_path):
+    if vis.find_chromium() is None:
+        pytest.skip("no Chromium")
+    with pytest.raises(FileNotFoundError, match="no HTML replay"):
+        vis.screenshot(tmp_path / "missing.html", tmp_path / "x.png")
