@@ -72,6 +72,10 @@ class Scenario:
     # PD's desired velocity is the finite difference of successive samples.
     arm_command: str = "wrist_pose"
     arm_command_period: float = 0.005
+    # The LCM deployment's control period (systems/deploy_diagram.py): the supervisor's step and the
+    # UR10E_COMMAND period (the hand's commands go out every policy_dt). policy_dt must be a
+    # multiple of it; the UR10e's RTDE interface runs at 500 Hz, so 5 ms is two of its cycles.
+    deploy_control_period: float = 0.005
     # The task on top of the station: horizon, lift test, sampling, reward.
     task: TaskConfig = field(default_factory=TaskConfig)
 
@@ -103,6 +107,10 @@ class Scenario:
             if not self.arm_command_period > 0 or abs(ratio - round(ratio)) > 1e-6:
                 raise ScenarioError(f"scenario field 'arm_command_period' ({self.arm_command_period}) must be a "
                                     f"positive multiple of time_step ({self.time_step})")
+        ratio = self.policy_dt / self.deploy_control_period if self.deploy_control_period > 0 else 0.5
+        if not self.deploy_control_period > 0 or abs(ratio - round(ratio)) > 1e-6:
+            raise ScenarioError(f"scenario field 'deploy_control_period' ({self.deploy_control_period}) must be a "
+                                f"positive divisor of policy_dt ({self.policy_dt})")
         if len(self.arm_base_pose) != 6:
             raise ScenarioError("scenario field 'arm_base_pose' must have 6 numbers [x, y, z, roll, pitch, yaw]")
         for name in ("friction", "object_mass"):

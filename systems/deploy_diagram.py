@@ -36,7 +36,7 @@ from systems.wrist_tracking import WristDifferentialIK
 
 log = logging.getLogger("graspgf.deploy")
 
-CONTROL_PERIOD = 0.005
+CONTROL_PERIOD = Scenario.deploy_control_period  # the default; a deployment uses its scenario's
 DEPLOY_ACTION_BASE = "target"
 
 
@@ -79,9 +79,10 @@ def build_deploy(scenario: Scenario, lcm, policy: FingerPolicy, safety: SafetyCo
     if lcm_interface:
         b.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
     X_WB = arm_base_transform(scenario)
+    period = scenario.deploy_control_period
     sup = b.AddNamedSystem("supervisor", DeploySupervisor(
-        EpisodePolicy(policy), LcmInbox(lcm, SUBSCRIBED), scenario.policy_dt, CONTROL_PERIOD,
-        safety or SafetyConfig(command_period=CONTROL_PERIOD), lifecycle, X_WB, policy_info))
+        EpisodePolicy(policy), LcmInbox(lcm, SUBSCRIBED), scenario.policy_dt, period,
+        safety or SafetyConfig(command_period=period), lifecycle, X_WB, policy_info))
     ik = b.AddNamedSystem("wrist_differential_ik", WristDifferentialIK(X_WB, period=scenario.diff_ik_period))
     # On the robot a zero action must hold the fingers where they are commanded (a fault, an e-stop
     # or a bad policy output freezes the targets), and the supervisor's squeeze is expressed as
@@ -102,9 +103,9 @@ def build_deploy(scenario: Scenario, lcm, policy: FingerPolicy, safety: SafetyCo
     b.Connect(pol.GetOutputPort("action"), sup.GetInputPort("policy_action"))
     # Commands go out one millisecond after the supervisor computed them (publish events at a time
     # see the state before that time's updates).
-    arm_pub = b.AddNamedSystem("pub_ur10e_command", GatedLcmPublisher(lm.UR10E_COMMAND, lcm, CONTROL_PERIOD, 0.001))
+    arm_pub = b.AddNamedSystem("pub_ur10e_command", GatedLcmPublisher(lm.UR10E_COMMAND, lcm, period, 0.001))
     hand_pub = b.AddNamedSystem("pub_shadow_hand_command", GatedLcmPublisher(
-        lm.SHADOW_HAND_COMMAND, lcm, scenario.policy_dt, CONTROL_PERIOD + 0.001))
+        lm.SHADOW_HAND_COMMAND, lcm, scenario.policy_dt, period + 0.001))
     b.Connect(sup.GetOutputPort("arm_command"), arm_pub.get_input_port())
     b.Connect(sup.GetOutputPort("hand_command"), hand_pub.get_input_port())
     # The station's port names where they mean the same.

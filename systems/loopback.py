@@ -15,17 +15,17 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 
 from systems import lcm_messages as lm
-from systems.deploy_diagram import CONTROL_PERIOD, build_deploy
+from systems.deploy_diagram import build_deploy
 from systems.hardware_sim_diagram import build_hardware_sim
 from systems.human_task import HumanTask
 
 
 class Loopback:
     def __init__(self, scenario, obj, task: HumanTask, policy, lcm=None, faults=(), safety=None, lifecycle=None,
-                 step: float = CONTROL_PERIOD):
+                 step: float | None = None):
         self.lcm = lcm if lcm is not None else DrakeLcm("memq://")
         self.scenario, self.policy, self.safety, self.lifecycle = scenario, policy, safety, lifecycle
-        self.step_size = step
+        self.step_size = step if step is not None else scenario.deploy_control_period
         self.hw = build_hardware_sim(scenario, obj, self.lcm, task, faults, lcm_interface=False)
         self.dep = build_deploy(scenario, self.lcm, policy, safety, lifecycle, lcm_interface=False)
         self.arm_commands: list[tuple[int, np.ndarray]] = []   # (utime, joint positions) as sent

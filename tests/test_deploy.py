@@ -339,3 +339,18 @@ def test_deployment_runs_the_learned_residual_policy_on_memq(setup):
     assert len(q) > 50 and np.all(np.isfinite(q))
     assert np.all(q >= hd.ACTUATED_LOWER - 1e-6) and np.all(q <= hd.ACTUATED_UPPER + 1e-6)
     assert np.ptp(q, axis=0).max() > 0.05  # the learned policy moved the fingers
+
+
+def test_control_period_comes_from_the_scenario():
+    """The deploy Diagram's arm command period and the supervisor's step are the scenario's."""
+    from graspgf_drake.scenario import ScenarioError
+    from systems.deploy_diagram import build_deploy
+    from systems.deploy_policy import default_policy
+
+    sc = load_scenario("ur10e.yaml", deploy_control_period=0.0025)
+    dep = build_deploy(sc, DrakeLcm("memq://"), default_policy(task=sc.task))
+    assert dep.supervisor.control_period == pytest.approx(0.0025)
+    assert build_deploy(load_scenario("ur10e.yaml"), DrakeLcm("memq://"),
+                        default_policy(task=sc.task)).supervisor.control_period == pytest.approx(0.005)
+    with pytest.raises(ScenarioError, match="deploy_control_period"):
+        load_scenario("ur10e.yaml", deploy_control_period=0.004)  # does not divide the 25 ms policy period
