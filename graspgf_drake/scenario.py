@@ -74,7 +74,8 @@ class Scenario:
     arm_command_period: float = 0.005
     # The LCM deployment's control period (systems/deploy_diagram.py): the supervisor's step and the
     # UR10E_COMMAND period (the hand's commands go out every policy_dt). policy_dt must be a
-    # multiple of it; the UR10e's RTDE interface runs at 500 Hz, so 5 ms is two of its cycles.
+    # multiple of it (checked for the ur10e variant, the one deployed); the UR10e's RTDE interface
+    # runs at 500 Hz, so 5 ms is two of its cycles.
     deploy_control_period: float = 0.005
     # The task on top of the station: horizon, lift test, sampling, reward.
     task: TaskConfig = field(default_factory=TaskConfig)
@@ -108,7 +109,7 @@ class Scenario:
                 raise ScenarioError(f"scenario field 'arm_command_period' ({self.arm_command_period}) must be a "
                                     f"positive multiple of time_step ({self.time_step})")
         ratio = self.policy_dt / self.deploy_control_period if self.deploy_control_period > 0 else 0.5
-        if not self.deploy_control_period > 0 or abs(ratio - round(ratio)) > 1e-6:
+        if self.variant == "ur10e" and (not self.deploy_control_period > 0 or abs(ratio - round(ratio)) > 1e-6):
             raise ScenarioError(f"scenario field 'deploy_control_period' ({self.deploy_control_period}) must be a "
                                 f"positive divisor of policy_dt ({self.policy_dt})")
         if len(self.arm_base_pose) != 6:

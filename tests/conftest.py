@@ -16,7 +16,7 @@ def quick_grasps(object_cache, tmp_path_factory):
     from graspgf_drake.objects import quick_object_names
 
     out = tmp_path_factory.mktemp("grasps") / "quick.npz"
-    settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3)
+    settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, extra_rounds=0)
     run(quick_object_names()[:3], out, object_cache, settings, quiet=True)
     ds = dsio.load(out)
     assert len(ds) > 0, "the quick synthesis verified no grasp at all"

@@ -154,3 +154,17 @@ def test_synthesis_redoes_objects_whose_grasps_left_the_data_file(tmp_path):
     w = SplitWriter(out)
     assert not w.done("cylinder_002") and w.done("cone_000")
     w.close()
+
+
+def test_low_yield_objects_get_another_batch_of_candidates(object_cache):
+    """An object with fewer than ``keep`` verified grasps after a batch gets ``extra_rounds`` more."""
+    from graspgf_drake.grasps.synthesize import SynthesisSettings, process_object
+    from graspgf_drake.objects import quick_object_names
+
+    name = quick_object_names()[0]
+    tiny = dict(candidates=2, iterations=20, verify_max=2, keep=5, enough=2)
+    one = process_object(name, str(object_cache), SynthesisSettings(**tiny, extra_rounds=0))
+    two = process_object(name, str(object_cache), SynthesisSettings(**tiny, extra_rounds=1))
+    assert one["n_candidates"] == 2 and two["n_candidates"] == 4  # 2 verified at most per batch < keep 5
+    assert one["n_tested"] <= 2 < two["n_tested"] <= 4
+    assert len(two["kept"]) >= len(one["kept"])

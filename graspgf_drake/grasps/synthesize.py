@@ -45,7 +45,8 @@ class SynthesisSettings:
     iterations: int = 300
     verify_max: int = 15        # lift-test at most this many candidates per object
     keep: int = 5
-    enough: int = 8             # stop lift-testing an object once this many passed
+    enough: int = 8             # stop lift-testing a batch once this many passed
+    extra_rounds: int = 1       # more candidate batches while fewer than ``keep`` passed
     seed: int = 0
     plot_dir: str | None = None  # energy curves + contact sheet of the verified grasps, per object
 
@@ -97,30 +98,41 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings, libra
         note = "optimised on the convex hull (mesh not watertight)"
     # A per-object seed that does not depend on the process (str hash() is salted per process).
     seed = settings.seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(name))
-    cands = synthesize_grasps(mesh, table_z=-obj.rest_height, n_candidates=settings.candidates,
-                              n_iters=settings.iterations, seed=seed)
-    t_opt = time.perf_counter() - t0
-    order = np.argsort(cands.energies["total"])
     verifier = GraspVerifier(obj)
     rng = np.random.default_rng(seed)
-    verified, tested = [], 0
-    for i in order[:settings.verify_max]:
-        if len(verified) >= settings.enough:
+    verified, tested, n_cand, t_opt = [], 0, 0, 0.0
+    # Low-yield objects (fewer than ``keep`` verified after a batch) get up to ``extra_rounds``
+    # more batches of candidates from other seeds: issue 13's "more candidates where yield is low".
+    for r in range(1 + max(settings.extra_rounds, 0)):
+        if len(verified) >= settings.keep:
             break
-        ok, _ = verifier.verify(cands.joints[i], cands.wrist_pos[i], cands.wrist_quat[i], rng=rng)
-        tested += 1
-        if ok:
-            verified.append({"joints": cands.joints[i], "wrist_pos": cands.wrist_pos[i],
-                             "wrist_quat": cands.wrist_quat[i] / np.linalg.norm(cands.wrist_quat[i]),
-                             "energy": float(cands.energies["total"][i])})
+        t1 = time.perf_counter()
+        cands = synthesize_grasps(mesh, table_z=-obj.rest_height, n_candidates=settings.candidates,
+                                  n_iters=settings.iterations, seed=seed + 7919 * r)
+        t_opt += time.perf_counter() - t1
+        n_cand += settings.candidates
+        order = np.argsort(cands.energies["total"])
+        found = 0
+        for i in order[:settings.verify_max]:
+            if found >= settings.enough:
+                break
+            ok, _ = verifier.verify(cands.joints[i], cands.wrist_pos[i], cands.wrist_quat[i], rng=rng)
+            tested += 1
+            if ok:
+                found += 1
+                verified.append({"joints": cands.joints[i], "wrist_pos": cands.wrist_pos[i],
+                                 "wrist_quat": cands.wrist_quat[i] / np.linalg.norm(cands.wrist_quat[i]),
+                                 "energy": float(cands.energies["total"][i])})
     kept = most_diverse(verified, settings.keep)
     if settings.plot_dir:
         from graspgf_drake.grasps.plots import plot_contact_sheet, plot_energy_history
         plot_energy_history(cands, Path(settings.plot_dir) / f"{name}_energy.png")
-        ids = [int(np.flatnonzero((cands.joints == g["joints"]).all(axis=1))[0]) for g in kept]
+        # The kept grasps of the last batch (earlier batches' candidates are not in ``cands``).
+        hits = [np.flatnonzero((cands.joints == g["joints"]).all(axis=1)) for g in kept]
+        ids = [int(h[0]) for h in hits if len(h)]
         plot_contact_sheet(cands, obj.cloud, Path(settings.plot_dir) / f"{name}_verified.png",
                            indices=ids or None, n_show=max(len(ids), 1))
-    return {"name": name, "kept": kept, "n_candidates": settings.candidates, "n_tested": tested,
+    return {"name": name, "kept": kept, "n_candidates": n_cand, "n_tested": tested,
             "n_verified": len(verified), "t_optimise": t_opt, "t_total": time.perf_counter() - t0,
             "object_pose": object_rest_pose(obj), "cloud": obj.cloud, "note": note}
 
@@ -297,13 +309,16 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=SynthesisSettings.iterations)
     ap.add_argument("--verify-max", type=int, default=SynthesisSettings.verify_max)
     ap.add_argument("--keep", type=int, default=SynthesisSettings.keep)
+    ap.add_argument("--extra-rounds", type=int, default=SynthesisSettings.extra_rounds,
+                    help="more candidate batches (other seeds) for an object with fewer than --keep verified "
+                         f"(default {SynthesisSettings.extra_rounds})")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1, help="processes (each builds its own Drake Diagrams)")
     ap.add_argument("--plots", type=Path, default=None,
                     help="write per-object energy curves and a contact sheet of the kept grasps here")
     ap.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     args = ap.parse_args(argv)
-    for name, low in (("objects", 0), ("start", 0), ("candidates", 1), ("iterations", 1), ("verify_max", 1),
+    for name, low in (("objects", 0), ("start", 0), ("candidates", 1), ("iterations", 1), ("verify_max", 1), ("extra_rounds", 0),
                       ("keep", 1), ("workers", 1)):
         v = getattr(args, name)
         if v is not None and v < low:
@@ -346,12 +361,13 @@ def main(argv=None) -> int:
                 ap.error(f"--names: no such object(s) in the library: {', '.join(unknown)}{hint}")
         if args.quick:
             names = quick_object_names()[:3]
-            settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, seed=args.seed)
+            settings = SynthesisSettings(candidates=16, iterations=200, verify_max=6, keep=3, enough=3, extra_rounds=0,
+                                         seed=args.seed)
         else:
             split = args.split_name if folder else (args.split or "train")
             names = args.names or interleave_categories(lib.names(split), lib.category_of)
             settings = SynthesisSettings(args.candidates, args.iterations, args.verify_max, args.keep,
-                                         max(args.keep, 8), args.seed)
+                                         max(args.keep, 8), args.extra_rounds, args.seed)
         if args.plots:
             settings.plot_dir = str(args.plots)
         names = names[args.start:]
