@@ -15,7 +15,17 @@ in ``systems.policies``; ``NAME:nocoll`` switches hand-object collision off unti
 
 Splits: ``train``, ``seen_unseen``, ``unseen_category`` read ``datasets/grasps/<split>.npz`` unless
 ``--grasps SPLIT=PATH`` says otherwise (any name works with a path: ``--grasps demo=data/grasps/demo.npz
---splits demo``); ``--folder DIR`` adds the meshes of DIR as the split ``folder``.
+--splits demo``).
+
+``--folder DIR [--units U | --scale S]`` adds the meshes of DIR as the split ``folder``, in the same
+command: every mesh is built as an object (units, resting pose and drop test as
+:mod:`graspgf_drake.objects` does; a mesh that cannot be built stops the run before anything is
+written), its target grasps are synthesised and verified by :func:`graspgf_drake.grasps.synthesize.run`
+into ``OUT/folder_grasps.npz`` (resumable, with its ``.progress.json``; ``--synthesis-*`` set the
+budget, default the synthesis CLI's), and then the policies are evaluated on them. Objects that end
+with no verified grasp are named on the terminal and in the report, and are not evaluated; a folder
+with no mesh, or with no verified grasp at all, is a one-line error. ``--folder-grasps FILE`` uses
+verified grasps of the folder's meshes from elsewhere (e.g. ``synthesize --folder``) instead.
 
 Rollouts run in ``--workers`` processes (default: all cores), each keeping one Diagram per object
 and method. Every finished episode is appended to ``OUT/episodes.jsonl`` at once (one fsync'ed line),
@@ -47,6 +57,7 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CHECKPOINT = Path("checkpoints/graspgf_primitive.pt")
 NO_CHECKPOINT = {"scripted"}  # policies that need no checkpoint file
 FOLDER_SPLIT = "folder"
+SYNTHESIS_OPTIONS = ("candidates", "iterations", "verify_max", "keep")  # --synthesis-* (SynthesisSettings fields)
 
 
 def policy_checkpoints(policy: str, path) -> dict:
@@ -77,13 +88,15 @@ def registered_policies() -> list[str]:
 class EpisodeRunner:
     """Runs episodes by key; keeps up to ``max_cached`` Diagrams, one per (method, object)."""
 
-    def __init__(self, datasets: dict, scenario_path, cache_dir: str, folders: list[str], checkpoints: dict,
-                 close_steps: int, max_cached: int = 6):
+    def __init__(self, datasets: dict, scenario_path, cache_dir: str, checkpoints: dict, close_steps: int,
+                 library: dict | None = None, max_cached: int = 6):
+        """``library``: ObjectLibrary arguments (``ObjectLibrary.config()``: folders, units, scale), so the
+        workers resolve object names as the parent did; default the standard library in ``cache_dir``."""
         from graspgf_drake.objects import ObjectLibrary
         from graspgf_drake.scenario import load_scenario
 
         self.scenario = load_scenario(scenario_path)
-        self.lib = ObjectLibrary(cache_dir=cache_dir, folders=folders)
+        self.lib = ObjectLibrary(**library) if library else ObjectLibrary(cache_dir=cache_dir)
         self.datasets = datasets
         self.checkpoints = checkpoints
         self.close_steps = close_steps
@@ -303,22 +316,62 @@ def _load_split(name: str, path: Path):
     return ds, hashlib.sha256(data).hexdigest()
 
 
-def _synthesis_takes_folders() -> bool:
-    import inspect
+def _library_key(config: dict) -> dict:
+    """What decides a library's objects: its arguments without the cache, folders resolved."""
+    return {**{k: v for k, v in config.items() if k != "cache_dir"},
+            "folders": sorted(str(Path(f).resolve()) for f in config.get("folders", []))}
 
+
+def _no_grasp_reason(entry: dict | None) -> str:
+    if entry is None:
+        return "not synthesised"
+    if entry.get("error"):
+        return f"error: {entry['error']}; retried by a rerun"
+    return f"{entry.get('n_verified', 0)} of {entry.get('n_tested', 0)} lift-tested passed"
+
+
+def _folder_grasps(folder: Path, lib, names: list[str], out: Path, settings, workers: int,
+                   quiet: bool) -> tuple[Path, dict[str, str]]:
+    """Build the folder's meshes as objects of ``lib``, then synthesise and verify their grasps into
+    ``OUT/folder_grasps.npz`` (resumable: objects already processed are not synthesised again).
+
+    Returns the file and {object: why it has no verified grasp} for the objects that ended without one."""
     from graspgf_drake.grasps import synthesize
-
-    return "folders" in inspect.signature(synthesize.run).parameters
-
-
-def _folder_grasps(folder: Path, names: list[str], out: Path, cache_dir: Path) -> Path:
-    """Synthesise and verify grasps of the folder's meshes (resumable: ``OUT/folder_grasps.npz``)."""
-    from graspgf_drake.grasps import synthesize
+    from graspgf_drake.objects import MeshError
+    from graspgf_drake.objects.cli_options import build_line
 
     path = out / "folder_grasps.npz"
+    progress = path.with_name(path.name + ".progress.json")
+    library = {k: v for k, v in lib.config().items() if k != "cache_dir"}
+    if progress.is_file():
+        before = json.loads(progress.read_text()).get("library")
+        if before is not None and _library_key(before) != _library_key(library):
+            changed = sorted(k for k in set(before) | set(library)
+                             if _library_key(before).get(k) != _library_key(library).get(k))
+            raise EvalError(f"{path}: its grasps were synthesised for other objects ({', '.join(changed)}: "
+                            f"{', '.join(f'{before.get(k)!r}' for k in changed)}, now "
+                            f"{', '.join(f'{library.get(k)!r}' for k in changed)}); use another --out or delete {out}")
+    bad = []
+    for n in names:  # every mesh first: one that cannot be an object stops the run before any synthesis
+        try:
+            lib.get(n)
+        except MeshError as e:
+            bad.append(f"{n}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
+            continue
+        line = build_line(lib.build_info(n))
+        print(f"{n}{': ' + line if line else ''}", file=sys.stderr)
+    if bad:
+        raise EvalError(f"--folder {folder}: {len(bad)} of {len(names)} mesh(es) cannot be built: {'; '.join(bad)}")
     out.mkdir(parents=True, exist_ok=True)
-    synthesize.run(names, path, cache_dir, synthesize.SynthesisSettings(), folders=[folder])
-    return path
+    writer = synthesize.run(names, path, lib.cache_dir, settings, workers=workers, quiet=quiet,
+                            library=lib.config(), meta={"split": FOLDER_SPLIT, "library": library})
+    objs = writer.progress["objects"]
+    missing = {n: _no_grasp_reason(objs.get(n)) for n in names if objs.get(n, {}).get("n_kept", 0) == 0}
+    if len(missing) == len(names):
+        raise EvalError(f"--folder {folder}: no verified grasp for any of its {len(names)} mesh(es) "
+                        f"({'; '.join(f'{n}: {why}' for n, why in missing.items())}); nothing to evaluate "
+                        f"(to synthesise again, e.g. with more --synthesis-candidates, delete {progress})")
+    return path, missing
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -342,9 +395,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--close-steps", type=int, default=25, help="scripted / primitive_timed: act over the last K ticks")
     ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
-    ap.add_argument("--folder", type=Path, default=None, help="a folder of meshes evaluated as the split 'folder'")
+    from graspgf_drake.grasps.synthesize import SynthesisSettings
+    from graspgf_drake.objects.cli_options import add_units_arguments
+
+    ap.add_argument("--folder", type=Path, default=None, metavar="DIR",
+                    help="a folder of your own meshes (OBJ/STL/PLY/OFF/GLB), built, given verified grasps and "
+                         "evaluated as the split 'folder'; objects are named 'folder_<relative path>'")
+    add_units_arguments(ap)
     ap.add_argument("--folder-grasps", type=Path, default=None,
-                    help="verified grasps of the --folder meshes (default: synthesise them)")
+                    help="verified grasps of the --folder meshes (default: synthesise them into OUT/folder_grasps.npz)")
+    for opt, what in (("candidates", "grasps optimised per object"), ("iterations", "optimiser iterations"),
+                      ("verify_max", "lift-tested candidates per object at most"),
+                      ("keep", "most diverse verified grasps kept per object")):
+        ap.add_argument(f"--synthesis-{opt.replace('_', '-')}", type=int, default=None, metavar="N",
+                        help=f"--folder grasp synthesis: {what} (default {getattr(SynthesisSettings, opt)}, "
+                             "as python -m graspgf_drake.grasps.synthesize)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="rollout processes")
     ap.add_argument("--out", type=Path, default=Path("out/eval"), help="results file, CSVs and figures")
     ap.add_argument("--report", type=Path, default=None, help="the Markdown report (default OUT/results.md)")
@@ -373,6 +438,14 @@ def _report(args, out: Path, meta: dict, replays: list[Path]) -> Path:
         header.append(f"- checkpoint of `{pol}`: `{_shown(path)}` sha256 `{digest}`")
     for split, (path, digest) in sorted(meta.get("grasps", {}).items()):
         header.append(f"- grasps of `{split}`: `{_shown(path)}` sha256 `{digest}`")
+    folder = meta.get("folder")
+    if folder:
+        units = f"scale {folder['scale']:g} m per unit" if folder.get("scale") is not None else f"units {folder.get('units')}"
+        missing = folder.get("no_verified_grasp", {})
+        header.append(f"- split `{FOLDER_SPLIT}`: the meshes of `{_shown(folder['dir'])}` ({units}), "
+                      f"{folder['meshes'] - len(missing)} of {folder['meshes']} with verified grasps"
+                      + (f"; no verified grasp, not evaluated: {'; '.join(f'`{n}` ({why})' for n, why in missing.items())}"
+                         if missing else ""))
     s = meta.get("settings", {})
     header.append(f"- settings: seeds {s.get('seeds')}, rounds {s.get('rounds')}, objects per split "
                   f"{s.get('objects') or 'all'}, test trajectory patterns, scenario `{s.get('scenario') or 'default'}`, "
@@ -427,6 +500,23 @@ def main(argv=None) -> int:
     ap.error = lambda message: ap.exit(2, f"{prog}: error: {message} (see --help)\n")  # one line
     argv = sys.argv[1:] if argv is None else list(argv)
     args = ap.parse_args(argv)
+    from graspgf_drake.objects.cli_options import check_units_arguments
+
+    check_units_arguments(ap, args)
+    synthesis = []  # the --synthesis-* options given
+    for k in SYNTHESIS_OPTIONS:
+        v, opt = getattr(args, f"synthesis_{k}"), f"--synthesis-{k.replace('_', '-')}"
+        if v is not None:
+            if v < 1:
+                ap.error(f"{opt} {v}: must be >= 1")
+            synthesis.append(opt)
+    if args.folder is None:
+        given = [o for o, on in (("--units", args.units != "auto"), ("--scale", args.scale is not None),
+                                 ("--folder-grasps", args.folder_grasps is not None)) if on] + synthesis
+        if given:
+            ap.error(f"{given[0]}: only with --folder DIR")
+    elif args.folder_grasps is not None and synthesis:
+        ap.error(f"{synthesis[0]}: the folder's grasps come from --folder-grasps, nothing is synthesised")
     try:
         return _main(args, argv)
     except (EvalError, ResultsError, ValueError, OSError, KeyError, RuntimeError) as e:
@@ -493,29 +583,48 @@ def _main(args, argv) -> int:
             raise EvalError(f"policy {pol}: cannot be made from {checkpoints.get(pol)} "
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
 
+    # settings a resumed run must share (checked before a folder's grasp synthesis, which may take long)
+    settings = {"seeds": args.seeds, "rounds": args.rounds, "objects": args.objects, "close_steps": args.close_steps,
+                "scenario": str(args.scenario) if args.scenario else None}
+    old = json.loads(meta_path.read_text()) if meta_path.is_file() else None
+    if old is not None:
+        for k in ("rounds", "close_steps", "scenario"):
+            if old.get("settings", {}).get(k) != settings[k]:
+                raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
+                                f"{settings[k]!r}; use another --out or delete {out}")
+
     # splits: grasp files (one read each, hashed) and their objects
     from graspgf_drake.objects import ObjectLibrary
 
     files = {k: Path(v) for k, v in _parse_pairs(args.grasps, "--grasps").items()}
     splits = list(dict.fromkeys(args.splits))
-    folders = []
+    # one library for everything: the synthesis, the checks here and the rollout workers resolve names alike
+    lib_kwargs, fnames, no_grasp = {}, [], {}
     if args.folder is not None:
-        from graspgf_drake.objects.library import folder_specs
+        from graspgf_drake.objects.library import MESH_SUFFIXES, folder_specs
 
         if not args.folder.is_dir():
             raise EvalError(f"--folder {args.folder}: not a directory")
-        folders = [str(args.folder)]
-        fnames = [s.name for s in folder_specs(args.folder)]
+        if FOLDER_SPLIT in splits or FOLDER_SPLIT in files:
+            raise EvalError(f"--folder: the split name {FOLDER_SPLIT!r} is the folder's; do not give it in "
+                            "--splits or --grasps")
+        lib_kwargs = {"folders": [str(args.folder)], "units": args.units, "scale": args.scale}
+        fnames = [s.name for s in folder_specs(args.folder, units=args.units, scale=args.scale)]
         if not fnames:
-            raise EvalError(f"--folder {args.folder}: no OBJ/STL/PLY meshes in it")
-        if args.folder_grasps is None and not _synthesis_takes_folders():
-            raise EvalError(f"--folder {args.folder}: this checkout's grasp synthesis cannot resolve folder meshes "
-                            "yet (graspgf_drake.grasps.synthesize.run has no 'folders' argument); pass verified "
-                            "grasps of its meshes with --folder-grasps FILE")
-        lib = ObjectLibrary(cache_dir=args.cache_dir, folders=folders)
-        for n in fnames:
-            lib.get(n)  # build (convex decomposition) once, before the workers start
-        files[FOLDER_SPLIT] = args.folder_grasps or _folder_grasps(args.folder, fnames, out, args.cache_dir)
+            raise EvalError(f"--folder {args.folder}: no mesh files ({' '.join(MESH_SUFFIXES)}) in it")
+    lib = ObjectLibrary(cache_dir=args.cache_dir, **lib_kwargs)
+    if args.folder is not None:
+        if args.folder_grasps is not None:
+            files[FOLDER_SPLIT] = args.folder_grasps
+        else:
+            from graspgf_drake.grasps.synthesize import SynthesisSettings
+
+            given = {k: getattr(args, f"synthesis_{k}") for k in SYNTHESIS_OPTIONS
+                     if getattr(args, f"synthesis_{k}") is not None}
+            budget = SynthesisSettings(**given)
+            budget.enough = max(budget.keep, SynthesisSettings.enough)  # as the synthesis CLI
+            files[FOLDER_SPLIT], no_grasp = _folder_grasps(args.folder, lib, fnames, out, budget,
+                                                           workers=args.workers, quiet=args.no_progress)
         splits.append(FOLDER_SPLIT)
     if not splits:
         raise EvalError("no split to evaluate (give --splits or --folder)")
@@ -528,7 +637,19 @@ def _main(args, argv) -> int:
             raise EvalError(f"split {split}: {path} has no grasps")
         datasets[split], objects[split] = ds, names[: args.objects]
         grasp_meta[split] = (str(path), digest)
-    lib = ObjectLibrary(cache_dir=args.cache_dir, folders=folders)
+        if split == FOLDER_SPLIT:
+            for n in fnames:
+                if n not in names and n not in no_grasp:
+                    no_grasp[n] = f"no grasp in {path}"
+    folder_meta = None
+    if args.folder is not None:
+        no_grasp = {n: no_grasp[n] for n in fnames if n in no_grasp}
+        folder_meta = {"dir": str(args.folder), "units": args.units, "scale": args.scale, "meshes": len(fnames),
+                       "grasps": str(files[FOLDER_SPLIT]), "no_verified_grasp": no_grasp}
+        print(f"--folder {args.folder}: {len(fnames) - len(no_grasp)} of {len(fnames)} mesh(es) have verified grasps "
+              f"in {files[FOLDER_SPLIT]}" + (f"; no verified grasp, not evaluated: "
+                                             f"{'; '.join(f'{n} ({why})' for n, why in no_grasp.items())}"
+                                             if no_grasp else ""), file=sys.stderr)
     all_known = set(lib.all_names())
     for split, names in objects.items():
         unknown = sorted(set(names) - all_known)
@@ -538,19 +659,12 @@ def _main(args, argv) -> int:
 
     # the run's fingerprint: resuming with other data, checkpoints or settings would mix results
     ck_meta = {p: (str(path), sha256(path)) for p, path in checkpoints.items()}
-    settings = {"seeds": args.seeds, "rounds": args.rounds, "objects": args.objects, "close_steps": args.close_steps,
-                "scenario": str(args.scenario) if args.scenario else None}
-    old = json.loads(meta_path.read_text()) if meta_path.is_file() else None
     if old is not None:
         for what, new_d in (("grasps", grasp_meta), ("checkpoints", ck_meta)):
             for k, (p, d) in new_d.items():
                 if k in old.get(what, {}) and old[what][k][1] != d:
                     raise EvalError(f"{out}: its results were made with another {'grasp file' if what == 'grasps' else 'checkpoint'} "
                                     f"for {k} (sha256 {old[what][k][1][:12]}, now {d[:12]}); use another --out or delete {out}")
-        for k in ("rounds", "close_steps", "scenario"):
-            if old.get("settings", {}).get(k) != settings[k]:
-                raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
-                                f"{settings[k]!r}; use another --out or delete {out}")
     # build (or read) every object once here, so workers do not race on the object cache
     for names in objects.values():
         for n in names:
@@ -560,11 +674,13 @@ def _main(args, argv) -> int:
                 settings=settings)
     meta.setdefault("grasps", {}).update(grasp_meta)
     meta.setdefault("checkpoints", {}).update(ck_meta)
+    if folder_meta is not None:
+        meta["folder"] = folder_meta
     out.mkdir(parents=True, exist_ok=True)
 
     keys = plan(methods, objects, args.seeds, args.rounds)
     init = {"datasets": datasets, "scenario_path": args.scenario, "cache_dir": str(args.cache_dir),
-            "folders": folders, "checkpoints": {p: str(v) for p, v in checkpoints.items()},
+            "library": lib.config(), "checkpoints": {p: str(v) for p, v in checkpoints.items()},
             "close_steps": args.close_steps}
     with ResultStore(out / "episodes.jsonl") as store:
         if store.torn_bytes:

@@ -265,19 +265,6 @@ def test_killed_evaluation_resumes_without_losing_or_repeating(quick_grasps, obj
     assert "episodes in the results file: 8" in text
 
 
-def test_folder_split_without_folder_synthesis_is_one_line(tmp_path, capsys):
-    from graspgf_drake.evaluate import _synthesis_takes_folders
-
-    folder = tmp_path / "meshes"
-    folder.mkdir()
-    import trimesh
-    trimesh.creation.box((0.05, 0.05, 0.08)).export(folder / "block.obj")
-    if _synthesis_takes_folders():
-        pytest.skip("the synthesis API resolves folder meshes: --folder synthesises (a slow test elsewhere)")
-    rc, err = _cli(["--policies", "scripted", "--splits", "--folder", str(folder), "--out", str(tmp_path / "o")], capsys)
-    assert rc == 1 and len(err.splitlines()) == 1 and "--folder-grasps FILE" in err
-
-
 def test_a_checkpoint_that_does_not_load_is_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")

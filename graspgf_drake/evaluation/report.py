@@ -235,8 +235,8 @@ def write_report(records: list[dict], out: Path, markdown: Path | None = None, h
             rows.append([m, pn or "-", c.episodes, f"{_pm(c.success, 100, 1)} %",
                          f"[{_pct(c.wilson[0])}, {_pct(c.wilson[1])}] %", _pm(c.posture), paper_s])
         n_obj = len({r["object"] for r in records if r["split"] == s})
-        title = f"{SPLIT_TITLE[s]} (`{s}`" if s in SPLIT_TITLE else f"Split `{s}` ("
-        md += [f"### {title}, {n_obj} object{'s' if n_obj != 1 else ''})", "",
+        title = f"{SPLIT_TITLE[s]} (`{s}`, " if s in SPLIT_TITLE else f"Split `{s}` ("
+        md += [f"### {title}{n_obj} object{'s' if n_obj != 1 else ''})", "",
                _table(["method", "paper's name", "episodes", "Success", "95 % CI", "Posture (rad)",
                        "paper's Success"], rows), ""]
     for k in ("success", "posture"):

@@ -228,6 +228,7 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
         print(f"removed {len(writer.removed_temporaries)} temporary file(s) of killed runs next to {out}",
               file=sys.stderr)
     todo = [n for n in names if not writer.done(n)]
+    workers = max(1, min(workers, len(todo)))  # no pool of idle processes for a few (or no) objects
     bar = tqdm(total=len(names), initial=len(names) - len(todo), desc=f"grasps -> {out.name}", unit="obj",
                disable=quiet, file=sys.stderr)
     bar.set_postfix(verified=len(writer.ds))

@@ -14,17 +14,10 @@ from graspgf_drake.objects.mesh_processing import SIZE_RANGE, UNIT_CHOICES
 
 def add_folder_arguments(ap: argparse.ArgumentParser, split_name: bool = True, category: bool = True) -> None:
     """--folder (repeatable), --units / --scale, and optionally --category-per and --split-name."""
-    lo, hi = (100 * x for x in SIZE_RANGE)
     ap.add_argument("--folder", type=Path, action="append", default=[], metavar="DIR",
                     help="a folder of your own meshes (OBJ/STL/PLY/OFF/GLB; repeatable); objects are named "
                          "'folder_<relative path>'")
-    units = ap.add_mutually_exclusive_group()
-    units.add_argument("--units", choices=UNIT_CHOICES, default="auto",
-                       help=f"what the folder meshes' numbers are (default auto: metres if that gives a graspable "
-                            f"size of {lo:g}-{hi:g} cm, else cm or mm, with a warning naming the file; a size "
-                            f"outside {lo:g}-{hi:g} cm is refused)")
-    units.add_argument("--scale", type=float, default=None, metavar="S",
-                       help="metres per unit of the folder meshes (e.g. 0.0254 for inches); overrides --units")
+    add_units_arguments(ap)
     if category:
         ap.add_argument("--category-per", choices=CATEGORY_PER, default=None,
                         help="one category per subfolder (files directly in DIR: DIR's name) or per file "
@@ -34,16 +27,33 @@ def add_folder_arguments(ap: argparse.ArgumentParser, split_name: bool = True, c
                         help="put every folder mesh in this split of your own (e.g. held_out)")
 
 
+def add_units_arguments(ap: argparse.ArgumentParser) -> None:
+    """--units / --scale (mutually exclusive): what the folder meshes' numbers are."""
+    lo, hi = (100 * x for x in SIZE_RANGE)
+    units = ap.add_mutually_exclusive_group()
+    units.add_argument("--units", choices=UNIT_CHOICES, default="auto",
+                       help=f"what the folder meshes' numbers are (default auto: metres if that gives a graspable "
+                            f"size of {lo:g}-{hi:g} cm, else cm or mm, with a warning naming the file; a size "
+                            f"outside {lo:g}-{hi:g} cm is refused)")
+    units.add_argument("--scale", type=float, default=None, metavar="S",
+                       help="metres per unit of the folder meshes (e.g. 0.0254 for inches); overrides --units")
+
+
 def check_folder_arguments(ap: argparse.ArgumentParser, args) -> None:
     """parser.error (one line, exit 2) on a bad --scale / --split-name / --folder."""
-    if args.scale is not None and not (math.isfinite(args.scale) and args.scale > 0):
-        ap.error(f"--scale {args.scale:g}: must be a finite number > 0 (metres per mesh unit)")
+    check_units_arguments(ap, args)
     name = getattr(args, "split_name", None)
     if name is not None and not SPLIT_NAME.match(name):
         ap.error(f"--split-name {name!r}: use letters, digits, '_', '-' or '.' (starting with a letter or digit)")
     for folder in args.folder:
         if not folder.is_dir():
             ap.error(f"--folder {folder}: no such directory")
+
+
+def check_units_arguments(ap: argparse.ArgumentParser, args) -> None:
+    """parser.error (one line, exit 2) on a bad --scale."""
+    if args.scale is not None and not (math.isfinite(args.scale) and args.scale > 0):
+        ap.error(f"--scale {args.scale:g}: must be a finite number > 0 (metres per mesh unit)")
 
 
 def library_kwargs(args) -> dict:
