@@ -266,7 +266,7 @@ def run(names: list[str], out: Path, cache_dir: Path, settings: SynthesisSetting
         writer.close()
     elapsed = time.perf_counter() - t0
     if not quiet:
-        print(summary_text(writer, elapsed, workers), file=sys.stderr)
+        print(summary_text(writer, elapsed, workers, todo), file=sys.stderr)
     return writer
 
 
@@ -274,18 +274,26 @@ def _worker(args):
     return process_object_safely(*args)
 
 
-def summary_text(writer: SplitWriter, elapsed: float, workers: int) -> str:
-    objs = writer.progress["objects"].values()
+def summary_text(writer: SplitWriter, elapsed: float, workers: int, this_run: list[str] | None = None) -> str:
+    """The whole file's counts, and the throughput of this run's objects (``this_run``; all when None)."""
+    everything = writer.progress["objects"]
+    objs = everything.values()
     cand = sum(o.get("n_candidates", 0) for o in objs)
     tested = sum(o.get("n_tested", 0) for o in objs)
     verified = sum(o.get("n_verified", 0) for o in objs)
     per_obj = np.bincount([o["n_kept"] for o in objs], minlength=6) if objs else np.zeros(6, int)
     skipped = sum(1 for o in objs if o.get("error"))
+    text = (f"{len(writer.ds)} grasps over {int(np.sum(per_obj[1:]))} objects ({len(everything)} processed, "
+            f"{skipped} skipped with an error); candidates {cand}, lift-tested {tested}, verified {verified} "
+            f"(pass rate {verified / max(tested, 1):.1%}); grasps per object histogram {per_obj.tolist()}")
+    run_objs = [everything[n] for n in (this_run if this_run is not None else everything) if n in everything]
+    if not run_objs:
+        return text + "; nothing to do in this run"
     cpu_min = max(elapsed * workers / 60.0, 1e-9)
-    return (f"{len(writer.ds)} grasps over {int(np.sum(per_obj[1:]))} objects ({len(writer.progress['objects'])} "
-            f"processed, {skipped} skipped with an error) in {elapsed:.0f} s; candidates {cand}, lift-tested {tested}, verified {verified} "
-            f"(pass rate {verified / max(tested, 1):.1%}); {cand / max(elapsed / 60, 1e-9):.1f} candidates/min; "
-            f"{verified / cpu_min:.2f} verified/CPU-min this run; grasps per object histogram {per_obj.tolist()}")
+    run_cand = sum(o.get("n_candidates", 0) for o in run_objs)
+    run_ver = sum(o.get("n_verified", 0) for o in run_objs)
+    return (text + f"; this run: {len(run_objs)} objects in {elapsed:.0f} s, "
+            f"{run_cand / max(elapsed / 60, 1e-9):.1f} candidates/min, {run_ver / cpu_min:.2f} verified/CPU-min")
 
 
 def main(argv=None) -> int:
