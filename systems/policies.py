@@ -39,9 +39,9 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
         start = horizon - close_steps if kind == "primitive_timed" else 0
         return GraspGFPrimitivePolicy.from_checkpoint(checkpoint, start_step=start)
     if kind in LEARNED:
-        from systems.residual_policy import DEFAULT_PRIMITIVE, ResidualPolicy
+        from systems.residual_policy import ResidualPolicy
         path = residual_checkpoint or learned_checkpoint(kind)
         if not Path(path).exists():
             raise FileNotFoundError(f"policy {kind!r}: no checkpoint {path} (python -m graspgf_drake.residual.train)")
-        return ResidualPolicy.from_checkpoint(path, checkpoint or DEFAULT_PRIMITIVE)
+        return ResidualPolicy.from_checkpoint(path, checkpoint)  # default: the primitive it was trained on
     raise ValueError(f"unknown policy {kind!r}; expected one of {POLICIES}")

@@ -30,6 +30,14 @@ DEFAULT_RESIDUAL = REPO / "checkpoints" / "residual" / "policy.pt"
 DEFAULT_PRIMITIVE = REPO / "checkpoints" / "graspgf_primitive.pt"
 
 
+def primitive_of(residual_checkpoint: str | Path) -> Path:
+    """The primitive a residual checkpoint was trained on: ``primitive.pt`` beside it (the trainer
+    copies its --checkpoint there), else the committed default. A residual learned on one a^p is
+    not meant for another's, so a retrained default primitive does not change a trained residual."""
+    beside = Path(residual_checkpoint).with_name("primitive.pt")
+    return beside if beside.is_file() else DEFAULT_PRIMITIVE
+
+
 class ResidualPolicy:
     def __init__(self, policy, config: ResidualConfig, primitive=None, seed: int = 0, jit: bool = True):
         if config.uses_primitive and primitive is None:
@@ -44,10 +52,12 @@ class ResidualPolicy:
         self._goal = None
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path = DEFAULT_RESIDUAL, primitive_checkpoint: str | Path = DEFAULT_PRIMITIVE,
+    def from_checkpoint(cls, path: str | Path = DEFAULT_RESIDUAL, primitive_checkpoint: str | Path | None = None,
                         seed: int = 0) -> "ResidualPolicy":
+        """``primitive_checkpoint`` default: :func:`primitive_of` ``path``."""
         policy, cfg, _ = load_actor(path)
-        return cls(policy, cfg, _load_primitive(primitive_checkpoint) if cfg.uses_primitive else None, seed=seed)
+        prim = primitive_checkpoint or primitive_of(path)
+        return cls(policy, cfg, _load_primitive(prim) if cfg.uses_primitive else None, seed=seed)
 
     @classmethod
     def at_initialisation(cls, config: ResidualConfig | None = None, primitive_checkpoint=DEFAULT_PRIMITIVE,

@@ -151,6 +151,11 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
     pol = ResidualPolicy.from_checkpoint(out / "policy.pt")
     assert pol.config.network.points == 64 and pol.primitive is not None
+    # the primitive it learned on travels with it and is the one it loads by default
+    from systems.residual_policy import primitive_of
+    assert primitive_of(out / "policy.pt") == out / "primitive.pt"
+    assert (out / "primitive.pt").read_bytes() == Path(DEFAULT_PRIMITIVE).read_bytes()
+    assert primitive_of(tmp_path / "elsewhere" / "policy.pt") == DEFAULT_PRIMITIVE
 
 
 def test_primitive_in_workers_matches_the_batched_one(spec):

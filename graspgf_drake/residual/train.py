@@ -250,6 +250,10 @@ def main(argv=None) -> int:
 
     def state_extra() -> dict:
         export_policy(model, config, out / "policy.pt")
+        if config.uses_primitive and not (out / "primitive.pt").exists():
+            # the a^p this residual learns on travels with it (systems.residual_policy.primitive_of)
+            import shutil
+            shutil.copyfile(args.checkpoint, out / "primitive.pt")
         plot_curves(out, title=f"{config.mode} ({args.network})")
         return {"config": config.to_dict(), "args": {k: (str(v) if isinstance(v, Path) else v)
                                                       for k, v in vars(args).items()},
