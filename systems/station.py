@@ -298,10 +298,16 @@ class Station:
 
     def play_wrist_path(self, root_context, poses: np.ndarray, start_time: float, dt: float) -> None:
         """Play wrist ``poses`` (K, 7) at ticks ``start_time + k dt`` (linear between ticks in the
-        floating joints, held after the last) on the C++ trajectory source."""
+        floating joints, held after the last) on the C++ trajectory source.
+
+        Yaw and roll are unwrapped from the wrist joints' current positions on: a path that starts
+        where the last one ended (the lift test's, after the approach had crossed yaw = +-pi) would
+        otherwise start on the principal branch, 2 pi away, and the PD would whip the hand a full
+        turn through the object (7 of 90 random-action episodes; at a 1/240 s plant step the object,
+        spun to ~300 rad/s, then diverged to NaN)."""
         if not self.plays_wrist_path:
             raise RuntimeError("play_wrist_path needs variant floating_wrist with wrist_playback: joint_trajectory")
-        q, qs = None, []
+        q, qs = self.plant.GetPositions(self.plant_context(root_context), self.wrist_instance), []
         for pose in np.asarray(poses, dtype=float):
             q = wrist_pose_to_floating_q(pose, q_near=q)
             qs.append(q)

@@ -10,6 +10,7 @@ from graspgf_drake.scenario import Scenario, ScenarioError, load_scenario
 from graspgf_drake.task.sampler import EpisodeSampler
 from systems.episode import GraspEpisode
 from systems.policies import make_policy
+from systems.station import build_station, wrist_pose_to_floating_q
 
 
 @pytest.fixture(scope="module")
@@ -51,3 +52,17 @@ def test_fast_yaml_is_the_paper_task_with_a_larger_step():
     assert fast.time_step == pytest.approx(1 / 480) and fast.wrist_playback == "joint_trajectory"
     with pytest.raises(ScenarioError, match="wrist_playback"):
         load_scenario(None, wrist_playback="teleport")
+
+
+def test_wrist_path_continues_on_the_current_yaw_branch():
+    """A path that crossed yaw = pi: the next path (the lift's) starts where the wrist is, not 2 pi away."""
+    st = build_station(Scenario(wrist_playback="joint_trajectory"))
+    ctx = st.diagram.CreateDefaultContext()
+    pc = st.plant_context(ctx)
+    q_end = np.array([0.0, 0.0, 0.2, np.pi + 0.2, 0.1, 0.0])  # past +pi, as an unwrapped approach ends
+    st.plant.SetPositions(pc, st.wrist_instance, q_end)
+    pose = st.wrist_pose(ctx)
+    assert abs(wrist_pose_to_floating_q(pose)[3] - q_end[3]) == pytest.approx(2 * np.pi, abs=1e-6)
+    st.play_wrist_path(ctx, np.stack([pose, pose]), 0.0, 1 / 30)
+    q_cmd = st.wrist_command.get_output_port().Eval(st.wrist_command.GetMyContextFromRoot(ctx))[:6]
+    np.testing.assert_allclose(q_cmd, q_end, atol=1e-6)
