@@ -150,11 +150,13 @@ class GraspEpisode:
             self.set_hand_object_collision(True)
         return self.lift_test()
 
-    def lift_test(self) -> EpisodeResult:
-        """The paper's lift test from the current state (see :class:`graspgf_drake.task.config.LiftTest`)."""
+    def lift_test(self, lift: LiftTest | None = None) -> EpisodeResult:
+        """The lift test from the current state (see :class:`graspgf_drake.task.config.LiftTest`):
+        the scenario's ``task.lift`` (the paper's by default), or ``lift`` when given (e.g. to compare
+        a short test with the full one from the same state, bench/bench_lift_test.py)."""
         st = self.gd.station
         dt = self.scenario.policy_dt
-        lift = self.task.lift
+        lift = self.task.lift if lift is None else lift
         obj_grasp_end = self._object_pose()
         final_joints = self.observation().joints
         wrist_now = self.diagram.GetOutputPort("wrist_pose").Eval(self.context).copy()
