@@ -10,7 +10,9 @@ Configurations (all on the paper's task, docs/paper_fidelity.md):
 Each episode: reset, 50 agent steps of a scripted closing action through the gym env (observation
 built), then the lift test inside the last step. Configurations are timed in turn, A B C ... A B C,
 so machine noise hits all of them alike; the ratio to ``accurate`` is measured in the same run.
-``--verify N`` lift-tests N grasps of the file in every configuration (pass rate, and how many
+``--random K`` runs K episodes of random actions uniform in [-1, 1] (PPO's early exploration) through
+the gym env in every configuration: how many end with a diverged plant (the env's
+``simulation_failed``), and the agent steps/s. ``--verify N`` lift-tests N grasps of the file in every configuration (pass rate, and how many
 grasps verified in the accurate one also pass in each other: the transfer column).
 """
 
@@ -18,10 +20,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages (worktrees too)
 from graspgf_drake import hand_description as hd
 from graspgf_drake.task.action import ACTION_SCALE
 
@@ -63,6 +68,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--objects", type=int, default=4)
     ap.add_argument("--verify", type=int, default=0, help="lift-test this many grasps per configuration")
+    ap.add_argument("--random", type=int, default=0, help="random-action episodes per configuration")
     ap.add_argument("--workers", type=int, default=0, help="also time a SubprocVecEnv of N workers (fastest config)")
     ap.add_argument("--configs", default=",".join(CONFIGS))
     ap.add_argument("--cache-dir", default=".cache/objects")
@@ -94,6 +100,28 @@ def main() -> None:
         for k in keys:
             n, t, w, e = total[k]
             print(f"{k:10s} {n / t:14.1f} {n / t / base:12.2f} {w:>9d}/{e:<7d}")
+
+    if args.random:
+        rand = {k: [0, 0.0, 0, 0] for k in keys}  # steps, seconds, diverged, succeeded
+        for i in range(args.random):  # episode by episode, the configurations in turn
+            for k in keys:
+                env, rng = envs[k], np.random.default_rng(i)
+                obs, info = env.reset(seed=1_000 + i)
+                t0 = time.perf_counter()
+                for _ in range(env.task.horizon):
+                    obs, r, term, trunc, out = env.step(rng.uniform(-1, 1, 18).astype(np.float32))
+                    rand[k][0] += 1
+                    if term:
+                        break
+                rand[k][1] += time.perf_counter() - t0
+                rand[k][2] += "simulation_failed" in out
+                rand[k][3] += bool(out.get("is_success"))
+        base = rand[keys[0]][0] / rand[keys[0]][1]
+        print(f"\n{args.random} random-action episodes per configuration")
+        print(f"{'config':10s} {'diverged':>9s} {'agent steps/s':>14s} {'x ' + keys[0]:>12s} {'success':>8s}")
+        for k in keys:
+            n, t, d, w = rand[k]
+            print(f"{k:10s} {d:>4d}/{args.random:<4d} {n / t:14.1f} {n / t / base:12.2f} {w:>4d}/{args.random}")
 
     if args.workers:
         from stable_baselines3.common.vec_env import SubprocVecEnv
