@@ -1,20 +1,21 @@
 """A short lift test for RL (issue 12): its success decisions vs the paper's full test, and its speed.
 
     python bench/bench_lift_test.py [--scenario scenarios/floating_wrist_fast.yaml] [--episodes 20]
-        [--policies scripted,primitive] [--short "settle_time=0.1,height=0.3,rise_time=0.1" ...]
-        [--timing-episodes 4] [--rounds 2]
+        [--policies scripted,primitive] [--short "settle_time=0.1,height=0.5,rise_time=1/6" ...]
+        [--timing-episodes 4] [--rounds 2] [--seed 0]
 
 Agreement: episodes are sampled from each of datasets/grasps/{train,seen_unseen,unseen_category}.npz
 in turn (``--episodes`` per split and policy, ``--objects`` objects per split), the policy runs its
-50 ticks, the plant's state is saved, and every lift test (the scenario's full one, then each
-``--short`` candidate) runs from that same saved state. The table counts, per candidate, the episodes
+50 ticks, the plant's state is saved, and every lift test (the paper's full one, then each
+``--short`` candidate, or the scenario's own ``task.lift``) runs from that same saved state. The table counts, per candidate, the episodes
 where both tests succeed, both fail, and where they disagree (short succeeds where full fails: a
 false pass; the reverse: a false fail). A plant that diverges during a lift test is that test's fail.
 
 Timing: whole episodes as the RL trainer sees them (gym env reset, 50 agent steps of the scripted
-closing action of bench_rollouts.py, the lift test inside the last step), the scenario with its full
-lift test vs with each candidate, timed in turn (A B C ... A B C) on the same seeds so machine noise
-hits all alike; the ratio to the full test is measured in the same run.
+closing action of bench_rollouts.py, the lift test inside the last step), the scenario with the full
+lift test vs with each candidate, timed in turn episode by episode (A B C A B C ...) on the same
+seeds so machine noise hits all alike; the ratio to the full test is measured in the same run, and
+the last step's wall time (the lift test) is given on its own.
 """
 
 from __future__ import annotations
@@ -98,7 +99,9 @@ def agreement(scenario, lifts, policy_kinds, episodes, n_objects, cache_dir, see
 
 
 def timing(scenario, lifts, n_episodes, rounds, n_objects, cache_dir):
-    from bench_rollouts import episodes as run_episodes
+    """Per lift test: [agent steps, seconds, successes, episodes, seconds in the last step (the lift
+    test)], the tests in turn episode by episode (A B C A B C ...) on the same seeds."""
+    from bench_rollouts import closing_action
     from graspgf_drake.grasps.dataset import load
     from graspgf_drake.objects import ObjectLibrary
     from systems.grasp_env import GraspEnv
@@ -112,13 +115,19 @@ def timing(scenario, lifts, n_episodes, rounds, n_objects, cache_dir):
         envs[lname] = GraspEnv(ds, objects, scenario=sc, pattern_split="test", mix_patterns=False)
         for s in range(n_objects):  # build every object's Diagram before timing
             envs[lname].reset(seed=10_000 + s)
-        run_episodes(envs[lname], [20_000])  # and one whole episode (lift test included) untimed
-    total = {k: [0, 0.0, 0, 0] for k in lifts}
-    for r in range(rounds):
-        seeds = np.arange(n_episodes) + 100 * r
-        for k in lifts:
-            n, t, w = run_episodes(envs[k], seeds)
-            total[k][0] += n; total[k][1] += t; total[k][2] += w; total[k][3] += len(seeds)
+    total = {k: [0, 0.0, 0, 0, 0.0] for k in lifts}
+    for seed in [20_000] + list(range(n_episodes * rounds)):  # the first: one untimed warm-up episode
+        for k, env in envs.items():
+            obs, info = env.reset(seed=int(seed))
+            t0 = time.perf_counter()
+            for j in range(env.task.horizon):
+                t1 = time.perf_counter()
+                obs, r, term, trunc, out = env.step(closing_action(info["goal_joints"], obs["joints"], j))
+            t2 = time.perf_counter()
+            if seed != 20_000:
+                tot = total[k]
+                tot[0] += env.task.horizon; tot[1] += t2 - t0; tot[2] += bool(out.get("is_success"))
+                tot[3] += 1; tot[4] += t2 - t1
     return total
 
 
@@ -126,26 +135,33 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--scenario", default="scenarios/floating_wrist_fast.yaml",
-                    help="its task.lift is the full test compared against (the paper's by default)")
-    ap.add_argument("--full", default="", help="fields overriding the full test, e.g. 'settle_time=1/3'")
+                    help="the plant and task the episodes run on (its own task.lift is the default candidate)")
+    ap.add_argument("--full", default="", help="fields overriding the paper's full test (LiftTest()), e.g. 'settle_time=1/3'")
     ap.add_argument("--short", action="append", default=None,
-                    help="a candidate: LiftTest fields, e.g. 'settle_time=0.1,height=0.3,rise_time=0.1' (repeatable)")
+                    help="a candidate: fields overriding the full test, e.g. 'settle_time=0.1,height=0.5,rise_time=1/6' "
+                         "(repeatable; default: the scenario's task.lift)")
     ap.add_argument("--policies", default="scripted", help="comma list of systems.policies kinds")
     ap.add_argument("--episodes", type=int, default=20, help="agreement episodes per split and policy")
     ap.add_argument("--objects", type=int, default=6, help="objects per split")
     ap.add_argument("--timing-episodes", type=int, default=4, help="timed episodes per candidate and round (0: skip)")
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0, help="episode sampling seed of the agreement run")
     ap.add_argument("--cache-dir", default=".cache/objects")
     args = ap.parse_args()
     here = Path(__file__).resolve().parent
     sys.path[:0] = [str(here.parent), str(here)]  # this checkout's packages, then bench_rollouts
     from graspgf_drake.scenario import load_scenario
+    from graspgf_drake.task.config import LiftTest
 
     scenario = load_scenario(args.scenario)
-    full = parse_lift(args.full, scenario.task.lift)
+    full = parse_lift(args.full, LiftTest())
     lifts = {"full": full}
-    for i, text in enumerate(args.short or ["settle_time=0.1,height=0.3,rise_time=0.1"]):
+    for i, text in enumerate(args.short or []):
         lifts[f"short{i + 1}"] = parse_lift(text, full)
+    if not args.short:
+        if scenario.task.lift == full:
+            raise SystemExit(f"{args.scenario} runs the full lift test: give candidates with --short")
+        lifts["scenario"] = scenario.task.lift
     dt = scenario.policy_dt
     print(f"scenario {args.scenario}: plant step {scenario.time_step:.6f} s, policy dt {dt:.4f} s")
     for k, lift in lifts.items():
@@ -156,13 +172,16 @@ def main() -> None:
         total = timing(scenario, lifts, args.timing_episodes, args.rounds, args.objects, args.cache_dir)
         base = total["full"][0] / total["full"][1]
         horizon_s = scenario.task.horizon * dt
-        print(f"\n{'lift test':9s} {'episode sim s':>13s} {'agent steps/s':>14s} {'x full':>8s} {'scripted success':>17s}")
-        for k, (n, t, w, e) in total.items():
-            print(f"{k:9s} {horizon_s + lift_seconds(lifts[k], dt):13.3f} {n / t:14.1f} {n / t / base:8.2f} {w:>9d}/{e:<7d}")
+        print(f"\n{'lift test':9s} {'episode sim s':>13s} {'agent steps/s':>14s} {'x full':>8s} {'lift wall s/ep':>15s} "
+              f"{'scripted success':>17s}")
+        for k, (n, t, w, e, tl) in total.items():
+            print(f"{k:9s} {horizon_s + lift_seconds(lifts[k], dt):13.3f} {n / t:14.1f} {n / t / base:8.2f} "
+                  f"{tl / max(e, 1):15.3f} {w:>9d}/{e:<7d}")
+        print("(lift wall s/ep: the last agent step, which runs the lift test; the ratio of the rest is ~1)")
 
     if args.episodes:
         kinds = args.policies.split(",")
-        res = agreement(scenario, lifts, kinds, args.episodes, args.objects, args.cache_dir)
+        res = agreement(scenario, lifts, kinds, args.episodes, args.objects, args.cache_dir, seed=args.seed)
         print(f"\nagreement with the full test ({args.episodes} episodes per split x {len(SPLITS)} splits per policy)")
         print(f"{'policy':10s} {'candidate':9s} {'n':>4s} {'both ok':>8s} {'both fail':>10s} {'false pass':>11s} "
               f"{'false fail':>11s} {'agree':>7s}")

@@ -1,9 +1,9 @@
 # The RL training configuration (issue 12): the paper's task (floating_wrist.yaml) with a 1/480 s
-# plant step and the wrist path played by a C++ trajectory source. bench/bench_rollouts.py measured
-# 2.10x the accurate configuration's agent steps/s in the same run (1/240 s: 4.35x, and 30 grasps
-# verified in the accurate configuration all passed there, but under PPO's random exploration
-# actions a 1/240 s plant diverged to NaN within the first iterations, so training uses 1/480 s).
-# Evaluation and grasp verification keep floating_wrist.yaml.
+# plant step, the wrist path played by a C++ trajectory source, and a short lift test.
+# bench/bench_rollouts.py measured 2.10x the accurate configuration's agent steps/s in the same run.
+# (The 1/240 s divergence under PPO's random actions was the lift's wrist path starting 2 pi away
+# in yaw, fixed in Station.play_wrist_path; floating_wrist_fast_240.yaml is the 1/240 s variant.)
+# Evaluation and grasp verification keep floating_wrist.yaml and the paper's full lift test.
 variant: floating_wrist
 time_step: 0.0020833333333333333   # 1/480 s: 16 plant steps per policy tick
 policy_dt: 0.03333333333333333
@@ -13,3 +13,17 @@ contact_model: point
 discrete_contact_approximation: sap
 friction: 3.0
 object_mass: 0.1
+task:
+  # The paper's lift test with a 0.1 s settle and half the rise (0.5 m at the same 3 m/s): 0.77 s
+  # instead of 1.17 s after the 50 ticks; the closing ramp and the success rule are the paper's.
+  # bench/bench_lift_test.py on this scenario: success decisions vs the full test run from the same
+  # saved state, episodes of datasets/grasps/{train,seen_unseen,unseen_category}.npz mixed:
+  #   scripted  (--seed 0: 60, --seed 1: 30): 88/90 agree (79 both succeed, 9 both fail, 1 false pass, 1 false fail)
+  #   primitive (--seed 0: 60, --seed 1: 30): 88/90 agree (22 both succeed, 66 both fail, 2 false passes)
+  # Shorter rises (0.2-0.3 m) passed more objects that slip out later: 82-97 %. Timed in the same
+  # run, episode by episode: 1.31x the agent steps/s of the full test (lift test 0.98 s of wall
+  # time per episode instead of 1.68 s). The rise is at most 0.5 m here: reward_height's term too.
+  lift:
+    settle_time: 0.1
+    height: 0.5
+    rise_time: 0.16666666666666666

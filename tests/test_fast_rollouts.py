@@ -1,6 +1,8 @@
 """The RL configuration's wrist path on a C++ trajectory source: same path, same outcome, no Python
 system on the plant-step path (issue 12)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -46,10 +48,20 @@ def test_cpp_wrist_path_matches_the_python_wrist_command(one_object):
     assert abs(slow[3].lift_height - fast[3].lift_height) < 0.1
 
 
-def test_fast_yaml_is_the_paper_task_with_a_larger_step():
+def test_fast_yaml_is_the_paper_task_with_a_larger_step_and_a_short_lift():
     fast, paper = load_scenario("floating_wrist_fast.yaml"), load_scenario("floating_wrist.yaml")
-    assert fast.task == paper.task and fast.friction == paper.friction and fast.policy_dt == paper.policy_dt
+    assert fast.friction == paper.friction and fast.policy_dt == paper.policy_dt
+    assert dataclasses.replace(fast.task, lift=paper.task.lift) == paper.task
+    # the short lift test: the paper's closing ramp, rise speed and success rule; shorter settle, half the rise
+    short, full = fast.task.lift, paper.task.lift
+    assert dataclasses.replace(short, settle_time=full.settle_time, height=full.height,
+                               rise_time=full.rise_time) == full
+    assert short.height / short.rise_time == pytest.approx(full.height / full.rise_time)  # 3 m/s
+    assert short.settle_time < full.settle_time and short.height == 0.5
     assert fast.time_step == pytest.approx(1 / 480) and fast.wrist_playback == "joint_trajectory"
+    fast240 = load_scenario("floating_wrist_fast_240.yaml")
+    assert fast240.time_step == pytest.approx(1 / 240)
+    assert dataclasses.replace(fast240, time_step=fast.time_step) == fast
     with pytest.raises(ScenarioError, match="wrist_playback"):
         load_scenario(None, wrist_playback="teleport")
 
