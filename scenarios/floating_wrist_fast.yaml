@@ -20,9 +20,11 @@ task:
   # saved state, episodes of datasets/grasps/{train,seen_unseen,unseen_category}.npz mixed:
   #   scripted  (--seed 0: 60, --seed 1: 30): 88/90 agree (79 both succeed, 9 both fail, 1 false pass, 1 false fail)
   #   primitive (--seed 0: 60, --seed 1: 30): 88/90 agree (22 both succeed, 66 both fail, 2 false passes)
-  # Shorter rises (0.2-0.3 m) passed more objects that slip out later: 82-97 %. Timed in the same
-  # run, episode by episode: 1.31x the agent steps/s of the full test (lift test 0.98 s of wall
-  # time per episode instead of 1.68 s). The rise is at most 0.5 m here: reward_height's term too.
+  # Shorter rises (0.2-0.3 m) passed more objects that slip out later: 82-97 %. Timed episode by
+  # episode against the full test in the same run: 1.31x the agent steps/s (lift test 0.98 s of
+  # wall time per episode instead of 1.68 s) on a loaded machine, 1.11x in a quieter second run
+  # (73 instead of 85 policy periods simulated: 1.16x). The rise is at most 0.5 m here, and so is
+  # reward_height's term of a failed episode.
   lift:
     settle_time: 0.1
     height: 0.5
