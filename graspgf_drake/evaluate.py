@@ -214,6 +214,88 @@ def _worker_main(init: dict, tasks, results, parent: int) -> None:
             results.put(rec)
 
 
+class _RayEpisodeRunner:
+    """One Ray actor: an EpisodeRunner (its Diagrams kept between groups), one group per call."""
+
+    def __init__(self, init: dict):
+        import torch
+
+        torch.set_num_threads(1)
+        self.runner = EpisodeRunner(**init)
+
+    def run_group(self, group: list) -> list[dict]:
+        return [{**self.runner.run(key), "worker": f"ray:{os.getpid()}"} for key in group]
+
+
+def run_episodes_ray(pending: list[EpisodeKey], init: dict, store: ResultStore, workers: int, total: int,
+                     progress: bool = True, address: str | None = None, max_restarts: int = 3) -> tuple[int, float]:
+    """:func:`run_episodes` on Ray actors (local ``ray.init`` of ``workers`` CPUs, or the cluster at
+    ``address``): one group (method, split, object) per call, records appended as groups finish. A
+    dead actor is replaced and its group run again, at most ``max_restarts`` times in all."""
+    from collections import deque
+
+    from tqdm import tqdm
+    try:
+        import ray
+    except ImportError:
+        raise EvalError("--backend ray needs ray: pip install 'graspgf-drake[ray]'") from None
+    owns = not ray.is_initialized()
+    if owns:
+        kw = dict(include_dashboard=False, log_to_driver=False)
+        if address is None:
+            repo = str(Path(__file__).resolve().parents[1])
+            path = os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH")) if p)
+            kw.update(num_cpus=max(1, workers), runtime_env={"env_vars": {"PYTHONPATH": path}})
+        else:
+            kw["address"] = address
+        ray.init(**kw)
+    bar = tqdm(total=total, initial=total - len(pending), desc="episodes (ray)", unit="ep", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    done, restarts = 0, 0
+    groups: OrderedDict = OrderedDict()
+    for k in pending:
+        groups.setdefault((k.method, k.split, k.object), []).append(k)
+    todo = deque(groups.values())
+    Runner = ray.remote(num_cpus=1)(_RayEpisodeRunner)
+    actors = [Runner.remote(init) for _ in range(max(1, min(workers, len(todo))))]
+    in_flight: dict = {}
+    try:
+        for a in actors:
+            if todo:
+                g = todo.popleft()
+                in_flight[a.run_group.remote(g)] = (a, g)
+        while in_flight:
+            ready, _ = ray.wait(list(in_flight), num_returns=1)
+            actor, group = in_flight.pop(ready[0])
+            try:
+                records = ray.get(ready[0])
+            except ray.exceptions.RayActorError as e:
+                restarts += 1
+                if restarts > max_restarts:
+                    raise RuntimeError(f"ray actors died {restarts} times ({e}); rerun to continue") from None
+                bar.write(f"a ray actor died; its {len(group)} episode(s) run again on a new one")
+                actor = Runner.remote(init)
+                todo.appendleft(group)
+                records = []
+            for rec in records:
+                store.append(rec)
+                done += 1
+                bar.update(1)
+                if rec.get("error"):
+                    bar.write(f"{EpisodeKey.from_record(rec).id}: {rec['error']}")
+            if todo:
+                g = todo.popleft()
+                in_flight[actor.run_group.remote(g)] = (actor, g)
+    finally:
+        bar.close()
+        for a in actors:
+            ray.kill(a)
+        if owns:
+            ray.shutdown()
+    return done, time.perf_counter() - t0
+
+
 # --- the whole evaluation ------------------------------------------------------------------------
 def run_episodes(pending: list[EpisodeKey], init: dict, store: ResultStore, workers: int, total: int,
                  progress: bool = True) -> tuple[int, float]:
@@ -410,7 +492,10 @@ def build_parser() -> argparse.ArgumentParser:
         ap.add_argument(f"--synthesis-{opt.replace('_', '-')}", type=int, default=None, metavar="N",
                         help=f"--folder grasp synthesis: {what} (default {getattr(SynthesisSettings, opt)}, "
                              "as python -m graspgf_drake.grasps.synthesize)")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="rollout processes")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="rollout processes (or Ray actors)")
+    ap.add_argument("--backend", choices=("process", "ray"), default="process",
+                    help="rollout workers: local processes, or Ray actors (the ray extra; local, or --ray-address)")
+    ap.add_argument("--ray-address", default=None, help="a Ray cluster to run the rollouts on (with --backend ray)")
     ap.add_argument("--out", type=Path, default=Path("out/eval"), help="results file, CSVs and figures")
     ap.add_argument("--report", type=Path, default=None, help="the Markdown report (default OUT/results.md)")
     ap.add_argument("--report-only", action="store_true", help="rewrite the report from OUT's results, run nothing")
@@ -545,6 +630,8 @@ def _main(args, argv) -> int:
             raise EvalError(f"{name} {v}: must be >= 1")
     if args.objects is not None and args.objects < 1:
         raise EvalError(f"--objects {args.objects}: must be >= 1")
+    if args.ray_address and args.backend != "ray":
+        raise EvalError(f"--ray-address {args.ray_address}: only with --backend ray")
     if any(x < 0 for x in args.noise):
         raise EvalError(f"--noise {args.noise}: levels must be >= 0")
 
@@ -691,7 +778,11 @@ def _main(args, argv) -> int:
               f"objects x {args.rounds} rounds): {len(keys) - len(pending)} done, {len(pending)} to run on "
               f"{args.workers} worker(s)", file=sys.stderr)
         t_start, load = time.time(), os.getloadavg()[0]
-        done, wall = run_episodes(pending, init, store, args.workers, len(keys), progress=not args.no_progress)
+        if args.backend == "ray":
+            done, wall = run_episodes_ray(pending, init, store, args.workers, len(keys),
+                                          progress=not args.no_progress, address=args.ray_address)
+        else:
+            done, wall = run_episodes(pending, init, store, args.workers, len(keys), progress=not args.no_progress)
         meta["invocations"].append({"episodes": done, "wall_s": wall, "workers": args.workers, "started": t_start,
                                     "machine": f"{os.cpu_count()} cores, load average {load:.1f} at the start"})
         from graspgf_drake.atomic_file import atomic_write_text

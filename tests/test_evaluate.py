@@ -271,3 +271,31 @@ def test_a_checkpoint_that_does_not_load_is_one_line(tmp_path, capsys):
     rc, err = _cli(["--policies", "primitive_timed", "--checkpoint", f"primitive_timed={bad}", "--splits", "x",
                     "--out", str(tmp_path / "o")], capsys)
     assert rc == 1 and len(err.splitlines()) == 1 and "policy primitive_timed: cannot be made from" in err
+
+
+def test_ray_backend_gives_the_same_episodes(quick_grasps, object_cache, tmp_path):
+    """The same evaluation on Ray actors (local, 2 CPUs) and in one process: the same records."""
+    pytest.importorskip("ray")
+    common = ["--policies", "scripted", "--splits", "quick", "--grasps", f"quick={quick_grasps}", "--objects", "2",
+              "--seeds", "0", "--rounds", "1", "--cache-dir", str(object_cache), "--no-progress"]
+    runs = {}
+    for backend, workers in (("process", "1"), ("ray", "2")):
+        out = tmp_path / backend
+        r = subprocess.run([sys.executable, "-m", "graspgf_drake.evaluate", *common, "--backend", backend,
+                            "--workers", workers, "--out", str(out)], cwd=REPO, capture_output=True, text=True,
+                           timeout=900)
+        assert r.returncode == 0, r.stdout + r.stderr
+        runs[backend] = {EpisodeKey.from_record(json.loads(x)).id: json.loads(x)
+                         for x in (out / "episodes.jsonl").read_text().splitlines()}
+    assert runs["ray"].keys() == runs["process"].keys() and len(runs["ray"]) == 2
+    for k, rec in runs["process"].items():
+        other = runs["ray"][k]
+        assert str(other["worker"]).startswith("ray:")
+        assert other["success"] == rec["success"]
+        assert other["lift_height"] == pytest.approx(rec["lift_height"], abs=1e-9)
+
+
+def test_ray_address_without_the_ray_backend_is_one_line(tmp_path, capsys):
+    from graspgf_drake.evaluate import main
+    assert main(["--policies", "scripted", "--ray-address", "auto", "--out", str(tmp_path)]) != 0
+    assert "only with --backend ray" in capsys.readouterr().err
