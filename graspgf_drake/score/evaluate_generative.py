@@ -65,11 +65,16 @@ def main(argv=None) -> None:
             ok, _ = verifier.verify(mean_q, ds.wrist_pos[g], ds.wrist_quat[g], rng=rng)
             base_passed += ok
             base_tested += 1
+    from graspgf_drake.evaluation.stats import wilson_interval
+
+    lo, hi = wilson_interval(passed, tested)
     print(f"{args.grasps.name}: sampled grasps passing the lift test twice: {passed}/{tested} "
-          f"({passed / max(tested, 1):.1%}) over {len(names)} objects, {time.perf_counter() - t0:.0f} s")
+          f"({passed / max(tested, 1):.1%}, 95 % Wilson [{lo:.1%}, {hi:.1%}]) over {len(names)} objects, "
+          f"{time.perf_counter() - t0:.0f} s")
     if mean_q is not None:
+        lo, hi = wilson_interval(base_passed, base_tested)
         print(f"baseline (mean training posture at the same wrist poses): {base_passed}/{base_tested} "
-              f"({base_passed / max(base_tested, 1):.1%})")
+              f"({base_passed / max(base_tested, 1):.1%}, 95 % Wilson [{lo:.1%}, {hi:.1%}])")
 
 
 if __name__ == "__main__":
