@@ -159,8 +159,10 @@ def test_missing_field_and_garbage_file(pattern_set, tmp_path):
 def test_stored_default_file_matches_generator(pattern_set):
     assert DEFAULT_PATTERN_FILE.is_file(), "regenerate with python -m graspgf_drake.trajectories generate"
     stored = load_default_patterns()
-    np.testing.assert_array_equal(stored.train, pattern_set.train)
-    np.testing.assert_array_equal(stored.test, pattern_set.test)
+    # To the last few ulps, not bit for bit: numpy's vectorised sin/cos take other code paths on
+    # other CPUs (seen: 920 of 22 950 entries 1 ulp apart on another machine, same numpy 2.4.6).
+    np.testing.assert_allclose(stored.train, pattern_set.train, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(stored.test, pattern_set.test, rtol=1e-12, atol=1e-12)
 
 
 # ------------------------------------------------------------------------------- sampling
