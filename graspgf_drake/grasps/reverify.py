@@ -23,8 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.grasps import dataset as dsio
-
-DEFAULT_CACHE = Path(".cache/objects")
+from graspgf_drake.grasps.synthesize import DEFAULT_CACHE, object_seed
 
 
 def subset(ds: dsio.GraspDataset, keep: np.ndarray) -> dsio.GraspDataset:
@@ -58,7 +57,7 @@ def verify_object(args) -> dict:
         obj = ObjectLibrary(cache_dir=cache_dir).get(name)
         scenario = load_scenario(scenario_path) if scenario_path else Scenario()
         verifier = GraspVerifier(obj, scenario)
-        rng = np.random.default_rng(seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(name)))
+        rng = np.random.default_rng(object_seed(name, seed))
         passed = [bool(verifier.verify(j, p, q, rng=rng)[0]) for j, p, q in rows]
         return {"name": name, "passed": passed}
     except Exception as e:  # noqa: BLE001 - one bad object must not end the run; it is reported

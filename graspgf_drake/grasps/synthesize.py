@@ -72,6 +72,11 @@ def most_diverse(grasps: list[dict], k: int) -> list[dict]:
     return [grasps[i] for i in chosen]
 
 
+def object_seed(name: str, seed: int = 0) -> int:
+    """A per-object seed that does not depend on the process (str hash() is salted per process)."""
+    return seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(name))
+
+
 def process_object(name: str, cache_dir: str, settings: SynthesisSettings, library: dict | None = None) -> dict:
     """Optimise, verify and select the grasps of one object (runs in a worker process).
 
@@ -96,8 +101,7 @@ def process_object(name: str, cache_dir: str, settings: SynthesisSettings, libra
         # (coacd pieces) still decides.
         mesh = mesh.convex_hull
         note = "optimised on the convex hull (mesh not watertight)"
-    # A per-object seed that does not depend on the process (str hash() is salted per process).
-    seed = settings.seed * 1_000_003 + sum((i + 1) * ord(c) for i, c in enumerate(name))
+    seed = object_seed(name, settings.seed)
     verifier = GraspVerifier(obj)
     rng = np.random.default_rng(seed)
     verified, tested, n_cand, t_opt = [], 0, 0, 0.0
