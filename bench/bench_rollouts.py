@@ -28,6 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages (worktrees too)
 from graspgf_drake import hand_description as hd
+from graspgf_drake.evaluation.stats import wilson_interval
 from graspgf_drake.task.action import ACTION_SCALE
 
 CONFIGS = {
@@ -164,19 +165,9 @@ def main() -> None:
         print(f"\nverification of {len(idx)} grasps; transfer = of those verified in {keys[0]}, how many pass here")
         for k in keys:
             p = passed[k]
-            lo, hi = _wilson(p.sum(), len(p))
+            lo, hi = wilson_interval(int(p.sum()), len(p))
             print(f"{k:10s} pass {p.sum():3d}/{len(p)} ({p.mean():.0%}, 95% [{lo:.0%}, {hi:.0%}])  "
                   f"transfer {np.sum(p & ref)}/{ref.sum()}")
-
-
-def _wilson(k, n, z=1.96):
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return c - h, c + h
 
 
 if __name__ == "__main__":

@@ -239,16 +239,10 @@ def run_episodes_ray(pending: list[EpisodeKey], init: dict, store: ResultStore, 
         import ray
     except ImportError:
         raise EvalError("--backend ray needs ray: pip install 'graspgf-drake[ray]'") from None
+    from systems.ray_vec_env import init_ray
     owns = not ray.is_initialized()
     if owns:
-        kw = dict(include_dashboard=False, log_to_driver=False)
-        if address is None:
-            repo = str(Path(__file__).resolve().parents[1])
-            path = os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH")) if p)
-            kw.update(num_cpus=max(1, workers), runtime_env={"env_vars": {"PYTHONPATH": path}})
-        else:
-            kw["address"] = address
-        ray.init(**kw)
+        init_ray(address, workers)
     bar = tqdm(total=total, initial=total - len(pending), desc="episodes (ray)", unit="ep", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
     t0 = time.perf_counter()

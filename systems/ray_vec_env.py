@@ -108,6 +108,26 @@ def _project_root() -> str:
     return str(Path(__file__).resolve().parents[1])
 
 
+def init_ray(address: str | None, num_cpus: int, runtime_env: dict | None = None, **ray_init_kwargs) -> None:
+    """``ray.init`` as this project's Ray users need it: a local Ray of ``num_cpus`` CPUs (at most the
+    machine's cores) whose workers import this checkout (``PYTHONPATH``), or the cluster at ``address``
+    ('auto' or host:port) with the caller's ``runtime_env``. No dashboard, worker logs not streamed."""
+    if ray is None:
+        raise ImportError("Ray is not installed: pip install 'graspgf-drake[ray]' (ray==2.61.0)")
+    kw: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False)
+    if address is None:
+        kw["num_cpus"] = max(1, min(os.cpu_count() or 1, int(num_cpus)))
+        if runtime_env is None:
+            path = os.pathsep.join(p for p in (_project_root(), os.environ.get("PYTHONPATH")) if p)
+            runtime_env = {"env_vars": {"PYTHONPATH": path}}
+    else:
+        kw["address"] = address
+    if runtime_env is not None:
+        kw["runtime_env"] = runtime_env
+    kw.update(ray_init_kwargs)
+    ray.init(**kw)
+
+
 class RayVecEnv(VecEnv):
     """SubprocVecEnv's interface with one Ray actor per env.
 
@@ -136,20 +156,8 @@ class RayVecEnv(VecEnv):
         self._owns_ray = False
         cpus = float(num_cpus_per_worker)
         if not ray.is_initialized():
-            kw = dict(include_dashboard=False, log_to_driver=False)
-            if address is None:
-                # bounded: the workers' need, at most the machine's cores (Ray's default is all cores)
-                have = os.cpu_count() or 1
-                kw["num_cpus"] = max(1, min(have, math.ceil(n * cpus)))
-                if runtime_env is None:
-                    path = os.pathsep.join(p for p in (_project_root(), os.environ.get("PYTHONPATH")) if p)
-                    runtime_env = {"env_vars": {"PYTHONPATH": path}}
-            else:
-                kw["address"] = address
-            if runtime_env is not None:
-                kw["runtime_env"] = runtime_env
-            kw.update(ray_init_kwargs or {})
-            ray.init(**kw)
+            # bounded: the workers' need, at most the machine's cores (Ray's default is all cores)
+            init_ray(address, math.ceil(n * cpus), runtime_env, **(ray_init_kwargs or {}))
             self._owns_ray = True
         elif address is not None:
             warnings.warn("Ray is already initialised in this process; RayVecEnv uses it and ignores "

@@ -7,16 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgf_drake.evaluation.stats import wilson_interval
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson interval of a success rate k / n."""
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return c - h, c + h
+
 
 
 def _read(path: Path) -> list[dict]:
@@ -42,7 +35,7 @@ def plot_curves(out: Path, title: str = "") -> Path:
         x = np.array([float(r["timesteps"]) for r in rows])
         k = np.array([int(r["successes"]) for r in rows])
         n = np.array([int(r["episodes"]) for r in rows])
-        lo, hi = np.array([wilson(a, b) for a, b in zip(k, n)]).T
+        lo, hi = np.array([wilson_interval(int(a), int(b)) for a, b in zip(k, n)]).T
         p = k / np.maximum(n, 1)
         ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=f"{split} (deterministic, 95 % CI)")
     ax.set_xlabel("agent steps")

@@ -184,7 +184,8 @@ def main(argv=None) -> int:
     from graspgf_drake.grasps import dataset as dsio
     from graspgf_drake.residual.callbacks import ConstantLR, KLAdaptiveLR, TrainingMonitor, set_rng_state
     from graspgf_drake.residual.config import ResidualConfig
-    from graspgf_drake.residual.plots import plot_curves, wilson
+    from graspgf_drake.evaluation.stats import wilson_interval
+    from graspgf_drake.residual.plots import plot_curves
     from graspgf_drake.residual.sb3_policy import ResidualActorCriticPolicy
     from graspgf_drake.residual.vec_env import ResidualVecEnv
 
@@ -239,7 +240,7 @@ def main(argv=None) -> int:
     def evaluate(iteration: int) -> None:
         res = evaluate_policy(model, eval_env, args.eval_episodes)
         k, n = sum(r["success"] for r in res), len(res)
-        lo, hi = wilson(k, n)
+        lo, hi = wilson_interval(k, n)
         new = not eval_csv.exists()
         with open(eval_csv, "a") as f:
             if new:
