@@ -4,8 +4,10 @@
 ``primitive``: a^p every tick (the paper's "w/o RL"); ``primitive_timed``: a^p over the last
 ``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
 residual policy on a^p (GraspGF's full method, ``residual_checkpoint``, default
-checkpoints/residual/policy.pt); ``ppo`` / ``ppo_goal``: the learned baselines
-(checkpoints/residual/<name>.pt unless ``residual_checkpoint`` is given).
+checkpoints/residual/policy.pt); ``ppo`` / ``ppo_goal``: the learned baselines and ``no_scale`` /
+``no_residual``: the ablations w/o a^s and w/o a^r (checkpoints/residual/<name>.pt unless
+``residual_checkpoint`` is given). A learned checkpoint holds its mode (ResidualConfig.mode); loading
+it under another policy's name is refused, so a table row always says what it ran.
 """
 
 from __future__ import annotations
@@ -15,8 +17,13 @@ from pathlib import Path
 from graspgf_drake.task.config import TaskConfig
 from graspgf_drake.task.scripted import CloseToJoints
 
-POLICIES = ("scripted", "primitive", "primitive_timed", "residual", "ppo", "ppo_goal")
-LEARNED = ("residual", "ppo", "ppo_goal")
+LEARNED = ("residual", "ppo", "ppo_goal", "no_scale", "no_residual")
+POLICIES = ("scripted", "primitive", "primitive_timed") + LEARNED
+
+
+def learned_mode(kind: str) -> str:
+    """The ResidualConfig.mode a learned policy's checkpoint must hold (``residual``: GraspGF's full method)."""
+    return "full" if kind == "residual" else kind
 
 
 def learned_checkpoint(kind: str) -> Path:
@@ -43,5 +50,10 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
         path = residual_checkpoint or learned_checkpoint(kind)
         if not Path(path).exists():
             raise FileNotFoundError(f"policy {kind!r}: no checkpoint {path} (python -m graspgf_drake.residual.train)")
-        return ResidualPolicy.from_checkpoint(path, checkpoint)  # default: the primitive it was trained on
+        policy = ResidualPolicy.from_checkpoint(path, checkpoint)  # default: the primitive it was trained on
+        if policy.config.mode != learned_mode(kind):
+            raise ValueError(f"policy {kind!r}: {path} holds a {policy.config.mode!r} policy, not "
+                             f"{learned_mode(kind)!r}; run it as --policy "
+                             f"{'residual' if policy.config.mode == 'full' else policy.config.mode}")
+        return policy
     raise ValueError(f"unknown policy {kind!r}; expected one of {POLICIES}")

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.grasps import dataset as dsio
+from systems.policies import LEARNED, POLICIES
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_GRASPS = REPO / "data" / "grasps" / "demo.npz"
@@ -54,6 +55,8 @@ def make_policy(kind: str, checkpoint: Path, task, residual_checkpoint: Path | N
     from systems.policies import make_policy as make
     if kind == "auto":  # the privileged closer until a trained residual beats it (see the module docstring)
         kind = "scripted"
+    if checkpoint is None and kind not in LEARNED:  # a learned policy runs on the primitive.pt beside it
+        checkpoint = DEFAULT_CHECKPOINT
     return kind, make(kind, checkpoint, task=task, residual_checkpoint=residual_checkpoint)
 
 
@@ -64,11 +67,14 @@ def main(argv=None) -> int:
     ap.add_argument("--object", default=DEFAULT_OBJECT, help=f"object name (default {DEFAULT_OBJECT})")
     ap.add_argument("--seed", type=int, default=0, help="episode seed (trajectory, placement, grasp)")
     ap.add_argument("--grasps", type=Path, default=DEFAULT_GRASPS, help="grasp data set .npz")
-    ap.add_argument("--policy", choices=("auto", "primitive", "primitive_timed", "scripted", "residual", "ppo", "ppo_goal"),
-                    default="auto", help="residual / ppo / ppo_goal: a policy trained by graspgf_drake.residual.train")
+    ap.add_argument("--policy", choices=("auto",) + POLICIES,
+                    default="auto", help="residual / ppo / ppo_goal / no_scale / no_residual: a policy trained by "
+                    "graspgf_drake.residual.train")
     ap.add_argument("--residual-checkpoint", type=Path, default=None,
-                    help="trained policy for --policy residual/ppo/ppo_goal (default checkpoints/residual/<name>.pt)")
-    ap.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="GraspGF checkpoint")
+                    help="trained policy for a learned --policy (default checkpoints/residual/<name>.pt)")
+    ap.add_argument("--checkpoint", type=Path, default=None,
+                    help="GraspGF primitive checkpoint (default: checkpoints/graspgf_primitive.pt; a learned "
+                         "policy: the primitive.pt it was trained on, beside its checkpoint)")
     ap.add_argument("--patterns", choices=("train", "test"), default="test", help="trajectory pattern split")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
     ap.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")

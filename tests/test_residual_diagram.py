@@ -78,12 +78,18 @@ def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
     obj, s = spec
     cfg = ResidualConfig()
     export_actor(make_sb3(cfg), cfg, tmp_path / "policy.pt")
-    assert {"residual", "ppo", "ppo_goal"} <= set(POLICIES)
+    assert {"residual", "ppo", "ppo_goal", "no_scale", "no_residual"} <= set(POLICIES)
     pol = make_policy("residual", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "policy.pt")
     ep = _run(pol, obj, s, ticks=3)
     assert ep.gd.policy.primitive_system.calls == 3
     with pytest.raises(FileNotFoundError):
         make_policy("ppo", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "missing.pt")
+    # a checkpoint holds its mode: an ablation's file under the full method's name is refused
+    abl = ResidualConfig(mode="no_scale")
+    export_actor(make_sb3(abl), abl, tmp_path / "no_scale.pt")
+    with pytest.raises(ValueError, match="holds a 'no_scale' policy"):
+        make_policy("residual", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "no_scale.pt")
+    assert make_policy("no_scale", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "no_scale.pt").config.mode == "no_scale"
 
 
 @pytest.mark.parametrize("mode", ["full", "ppo", "ppo_goal"])
