@@ -214,3 +214,20 @@ def test_train_cli_help():
     text = build_parser().format_help()
     for flag in ("--resume", "--baseline", "--no-scale", "--no-residual", "--n-envs", "--network"):
         assert flag in text
+
+
+def test_compare_runs_plots_each_run_and_names_a_bad_folder(tmp_path):
+    from graspgf_drake.residual.plots import compare_runs, main
+    for name, succ in (("a", [2, 5]), ("b", [0, 1])):
+        run = tmp_path / name
+        run.mkdir()
+        (run / "eval.csv").write_text("iteration,timesteps,split,episodes,successes\n"
+                                      + "".join(f"{i},{100 * i},heldout,10,{k}\n" for i, k in enumerate(succ)))
+        (run / "progress.csv").write_text("timesteps,success_recent\n100,0.1\n200,0.3\n")
+    png = compare_runs([tmp_path / "a", tmp_path / "b"], ["A", "B"], tmp_path / "out" / "c.png")
+    assert png.stat().st_size > 10_000
+    with pytest.raises(ValueError, match="2 runs but 1 labels"):
+        compare_runs([tmp_path / "a", tmp_path / "b"], ["A"], tmp_path / "c.png")
+    with pytest.raises(SystemExit) as e:
+        main([str(tmp_path / "missing"), "--out", str(tmp_path / "m.png")])
+    assert e.value.code == 1

@@ -1,4 +1,8 @@
-"""The success-vs-agent-steps figure from the training CSVs (``progress.csv``, ``eval.csv``)."""
+"""The success-vs-agent-steps figures from the training CSVs (``progress.csv``, ``eval.csv``): one
+run's (written by the trainer) and several runs side by side (the methods at one budget):
+
+    python -m graspgf_drake.residual.plots out/rl_ours out/rl_ppo --labels ours PPO --out curves.png
+"""
 
 from __future__ import annotations
 
@@ -8,8 +12,6 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.evaluation.stats import wilson_interval
-
-
 
 
 def _read(path: Path) -> list[dict]:
@@ -59,3 +61,73 @@ def plot_curves(out: Path, title: str = "") -> Path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def _eval_curve(rows: list[dict]) -> tuple[np.ndarray, ...]:
+    x = np.array([float(r["timesteps"]) for r in rows])
+    k = np.array([int(r["successes"]) for r in rows])
+    n = np.array([int(r["episodes"]) for r in rows])
+    lo, hi = np.array([wilson_interval(int(a), int(b)) for a, b in zip(k, n)]).reshape(-1, 2).T
+    return x, k / np.maximum(n, 1), lo, hi
+
+
+def compare_runs(runs: list[Path], labels: list[str], path: Path, title: str = "") -> Path:
+    """Held-out success (deterministic, 95 % band) and the train rollouts' rolling success of each run
+    against agent steps, on shared axes; the x axis ends at the shortest run (one budget for all)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    if len(labels) != len(runs):
+        raise ValueError(f"{len(runs)} runs but {len(labels)} labels")
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
+    ends = []
+    for run, label in zip(runs, labels):
+        prog, ev = _read(Path(run) / "progress.csv"), _read(Path(run) / "eval.csv")
+        if not prog and not ev:
+            raise FileNotFoundError(f"{run}: no progress.csv or eval.csv (not a training run folder?)")
+        if ev:
+            x, p, lo, hi = _eval_curve(ev)
+            (line,) = ax.plot(x, p, marker="o", ms=3, label=label)
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15)
+        if prog:
+            x = np.array([float(r["timesteps"]) for r in prog])
+            ax2.plot(x, [float(r["success_recent"]) for r in prog], label=label)
+            ends.append(x[-1])
+    for a, name in ((ax, "held-out objects, deterministic policy (95 % band)"),
+                    (ax2, "train rollouts, stochastic (last 50 episodes)")):
+        a.set_xlabel("agent steps")
+        a.set_title(name, fontsize=10)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+        if ends:
+            a.set_xlim(0, min(ends))
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.02, 1.02)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", nargs="+", type=Path, help="training output folders (--out of residual.train)")
+    ap.add_argument("--labels", nargs="+", default=None, help="one per run (default: the folder names)")
+    ap.add_argument("--out", type=Path, required=True, help="PNG to write")
+    ap.add_argument("--title", default="")
+    args = ap.parse_args(argv)
+    try:
+        path = compare_runs(args.runs, args.labels or [r.name for r in args.runs], args.out, args.title)
+    except (FileNotFoundError, ValueError) as e:
+        ap.exit(1, f"error: {e}\n")
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
