@@ -122,7 +122,7 @@ OLD_AP = np.array([
 def test_old_checkpoint_loads_and_gives_the_same_primitive():
     # the 2026-12-13 primitive, saved before the architecture variants existed (now kept beside the
     # residual policy trained on it; checkpoints/README.md)
-    path = "checkpoints/residual/primitive.pt"
+    path = "checkpoints/residual_28k/primitive.pt"
     raw = torch.load(path, weights_only=True)
     assert "fusion2" not in raw["config"] and "head" not in raw["config"]["pointnet"]  # an old-format config
     model, cfg = ck.load_score_model(path)
