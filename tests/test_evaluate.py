@@ -299,3 +299,11 @@ def test_ray_address_without_the_ray_backend_is_one_line(tmp_path, capsys):
     from graspgf_drake.evaluate import main
     assert main(["--policies", "scripted", "--ray-address", "auto", "--out", str(tmp_path)]) != 0
     assert "only with --backend ray" in capsys.readouterr().err
+
+
+def test_the_paper_columns_name_registered_policies():
+    """A row matched to the paper by a name no policy has would silently lose its paper column."""
+    from graspgf_drake.evaluation import paper
+    from systems.policies import POLICIES
+    assert set(paper.PAPER_NAME) <= set(POLICIES) | {"ibs", "ilad"}  # IBS and ILAD are not built
+    assert {m.split(":")[0] for _, m, _ in paper.ACTION_MODULES} <= set(POLICIES)

@@ -10,7 +10,7 @@ from __future__ import annotations
 # Our policy names (systems.policies) -> the paper's method names.
 PAPER_NAME = {
     "residual": "Ours", "primitive": "Ours w/o RL", "ppo": "PPO", "ppo_goal": "PPO (Goal)",
-    "residual_no_scale": "Ours w/o a^s", "residual_no_residual": "Ours w/o a^r",
+    "no_scale": "Ours w/o a^s", "no_residual": "Ours w/o a^r",
     "ibs": "IBS", "ilad": "ILAD",
 }
 
@@ -43,7 +43,7 @@ ACTION_TABLE = "table:ablation_action"
 ACTION_MODULES = (  # (row, our method label, paper's success %)
     ("a^p", "primitive", 19.49),
     ("a^p w/o coll", "primitive:nocoll", 55.60),
-    ("a^p * a^s", "residual_no_residual", 5.08),
+    ("a^p * a^s", "no_residual", 5.08),
     ("a^p * a^s + a^r", "residual", 56.50),
 )
 
