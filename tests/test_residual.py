@@ -217,7 +217,9 @@ def test_train_cli_help():
 
 
 def test_compare_runs_plots_each_run_and_names_a_bad_folder(tmp_path):
-    from graspgf_drake.residual.plots import compare_runs, main
+    from graspgf_drake.residual.plots import _rolling_success, compare_runs, main
+    prog = [{"episodes": "2", "success": str(v)} for v in (1.0, 0.5, 0.0, 0.0)]
+    np.testing.assert_allclose(_rolling_success(prog, episodes=4), [1.0, 0.75, 0.25, 0.0])  # by hand
     for name, succ in (("a", [2, 5]), ("b", [0, 1])):
         run = tmp_path / name
         run.mkdir()

@@ -71,6 +71,19 @@ def _eval_curve(rows: list[dict]) -> tuple[np.ndarray, ...]:
     return x, k / np.maximum(n, 1), lo, hi
 
 
+def _rolling_success(prog: list[dict], episodes: int = 50) -> np.ndarray:
+    """Success over the last ``episodes`` finished episodes at each iteration, from the per-iteration
+    columns (a resumed run's ``success_recent`` restarts its window; this does not)."""
+    if "episodes" not in prog[0] or "success" not in prog[0]:
+        return np.array([float(r["success_recent"]) for r in prog])
+    n = np.array([float(r["episodes"]) for r in prog])
+    k = np.array([float(r["success"]) for r in prog]) * n
+    cn, ck = np.concatenate([[0], np.cumsum(n)]), np.concatenate([[0], np.cumsum(k)])
+    start = np.searchsorted(cn, cn[1:] - episodes, side="left")
+    start = np.minimum(start, np.arange(len(n)))  # at least the current iteration
+    return (ck[1:] - ck[start]) / np.maximum(cn[1:] - cn[start], 1)
+
+
 def compare_runs(runs: list[Path], labels: list[str], path: Path, title: str = "") -> Path:
     """Held-out success (deterministic, 95 % band) and the train rollouts' rolling success of each run
     against agent steps, on shared axes; the x axis ends at the shortest run (one budget for all)."""
@@ -91,10 +104,10 @@ def compare_runs(runs: list[Path], labels: list[str], path: Path, title: str = "
             ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15)
         if prog:
             x = np.array([float(r["timesteps"]) for r in prog])
-            ax2.plot(x, [float(r["success_recent"]) for r in prog], label=label)
+            ax2.plot(x, _rolling_success(prog), label=label)
             ends.append(x[-1])
     for a, name in ((ax, "held-out objects, deterministic policy (95 % band)"),
-                    (ax2, "train rollouts, stochastic (last 50 episodes)")):
+                    (ax2, "train rollouts, stochastic (success over the last 50 episodes)")):
         a.set_xlabel("agent steps")
         a.set_title(name, fontsize=10)
         a.grid(alpha=0.3)
