@@ -9,14 +9,15 @@ The wrist follows a sampled human-like trajectory that ends at a verified grasp 
 (from ``--grasps``; generated for the object on first use if the file lacks it), the finger policy
 closes the hand, then the paper's lift test decides success. Policies: ``primitive`` (the GraspGF
 score network alone, a^p as the action every tick, from ``--checkpoint``: the paper's "w/o RL"),
-``primitive_timed`` (a^p over the last 25 ticks only: GraspGF's "how" with a fixed "when", until
-the residual policy exists), ``scripted`` (straight-line close to the grasp's joints over the last
-25 ticks: a privileged baseline), ``residual`` / ``ppo`` / ``ppo_goal`` (policies trained by
-``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default
-checkpoints/residual/<name>.pt; ``residual`` is GraspGF's full method), ``auto`` (the default:
-``scripted``). ``auto`` will pick the residual policy once a trained one beats the privileged
-closer; today no learned policy does on the paper's task (docs/results.md: primitive 3-20 %,
-primitive_timed 27-50 %, scripted 73-80 %; on the demo object primitive_timed fails for seeds 0-3),
+``primitive_timed`` (a^p over the last 25 ticks only: GraspGF's "how" with a fixed "when"),
+``scripted`` (straight-line close to the grasp's joints over the last 25 ticks: a privileged
+baseline), ``residual`` / ``ppo`` / ``ppo_goal`` / ``no_scale`` / ``no_residual`` (policies trained
+by ``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default
+checkpoints/residual/<name>.pt, each on the primitive it was trained on; ``residual`` is GraspGF's
+full method), ``auto`` (the default: ``scripted``). ``auto`` will pick the residual policy once a
+trained one beats the privileged closer; today none does (docs/results.md, 80 episodes per split:
+residual after 100k PPO steps 41-43 %, primitive_timed 38-44 %, scripted 78-84 %; on the demo
+object the residual lifted it in 0 of 3 seeds in this accurate configuration, 1 of 3 in the RL one),
 so the demo shows the simulated grasp and lift with the scripted closer and names it.
 """
 
