@@ -307,3 +307,12 @@ def test_the_paper_columns_name_registered_policies():
     from systems.policies import POLICIES
     assert set(paper.PAPER_NAME) <= set(POLICIES) | {"ibs", "ilad"}  # IBS and ILAD are not built
     assert {m.split(":")[0] for _, m, _ in paper.ACTION_MODULES} <= set(POLICIES)
+
+
+def test_training_curves_plot_success_rates_not_counts(tmp_path):
+    """The trainer's eval.csv has both a count (successes) and a rate (success): only the rate is a curve."""
+    from graspgf_drake.evaluation.report import _curve_columns, read_training_log
+    log = tmp_path / "eval.csv"
+    log.write_text("iteration,timesteps,split,episodes,successes,success\n0,0,heldout,20,8,0.4\n40,4000,heldout,20,3,0.15\n")
+    x, cols = read_training_log(log)
+    assert x == "timesteps" and _curve_columns(cols) == ["success"]

@@ -90,7 +90,11 @@ def read_training_log(path: Path) -> tuple[str, dict[str, np.ndarray]]:
 
 
 def _curve_columns(cols: dict) -> list[str]:
-    succ = [c for c in cols if "success" in c.lower()]
+    def is_rate(c):  # success rates, not counts (eval.csv has both "successes" and "success")
+        v = np.asarray(cols[c], float)
+        v = v[np.isfinite(v)]
+        return v.size > 0 and v.min() >= 0 and v.max() <= 1
+    succ = [c for c in cols if "success" in c.lower() and is_rate(c)]
     if succ:
         return succ
     for c in ("rollout/ep_rew_mean", "ep_rew_mean", "reward"):
