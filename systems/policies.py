@@ -35,7 +35,9 @@ def learned_checkpoint(kind: str) -> Path:
 
 def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None,
                 residual_checkpoint: Path | None = None):
-    """The policy called ``kind`` (see the module docstring) for the task ``task`` (default: the paper's)."""
+    """The policy called ``kind`` (see the module docstring) for the task ``task`` (default: the paper's).
+    ``checkpoint``: the primitive's score network (None: the committed one; for a learned policy, the
+    primitive.pt beside its checkpoint)."""
     task = task or TaskConfig()
     horizon = task.horizon
     if kind == "scripted":
@@ -43,8 +45,9 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
                              action_scale=task.action_scale)
     if kind in ("primitive", "primitive_timed"):
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
+        from systems.residual_policy import DEFAULT_PRIMITIVE
         start = horizon - close_steps if kind == "primitive_timed" else 0
-        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint, start_step=start)
+        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or DEFAULT_PRIMITIVE, start_step=start)
     if kind in LEARNED:
         from systems.residual_policy import ResidualPolicy
         path = residual_checkpoint or learned_checkpoint(kind)

@@ -31,11 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.grasps import dataset as dsio
-from systems.policies import LEARNED, POLICIES
+from systems.policies import POLICIES
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_GRASPS = REPO / "data" / "grasps" / "demo.npz"
-DEFAULT_CHECKPOINT = REPO / "checkpoints" / "graspgf_primitive.pt"
 DEFAULT_OBJECT = "cylinder_002"  # 5 x 8 cm, 74 g: easy, and stands up well
 
 
@@ -56,8 +55,6 @@ def make_policy(kind: str, checkpoint: Path, task, residual_checkpoint: Path | N
     from systems.policies import make_policy as make
     if kind == "auto":  # the privileged closer until a trained residual beats it (see the module docstring)
         kind = "scripted"
-    if checkpoint is None and kind not in LEARNED:  # a learned policy runs on the primitive.pt beside it
-        checkpoint = DEFAULT_CHECKPOINT
     return kind, make(kind, checkpoint, task=task, residual_checkpoint=residual_checkpoint)
 
 

@@ -21,6 +21,14 @@ def _read(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def _eval_curve(rows: list[dict]) -> tuple[np.ndarray, ...]:
+    x = np.array([float(r["timesteps"]) for r in rows])
+    k = np.array([int(r["successes"]) for r in rows])
+    n = np.array([int(r["episodes"]) for r in rows])
+    lo, hi = np.array([wilson_interval(int(a), int(b)) for a, b in zip(k, n)]).reshape(-1, 2).T
+    return x, k / np.maximum(n, 1), lo, hi
+
+
 def plot_curves(out: Path, title: str = "") -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -33,12 +41,7 @@ def plot_curves(out: Path, title: str = "") -> Path:
         y = np.array([float(r["success_recent"]) for r in prog])
         ax.plot(x, y, label="train rollouts (stochastic, last 50 episodes)")
     for split in sorted({r["split"] for r in ev}):
-        rows = [r for r in ev if r["split"] == split]
-        x = np.array([float(r["timesteps"]) for r in rows])
-        k = np.array([int(r["successes"]) for r in rows])
-        n = np.array([int(r["episodes"]) for r in rows])
-        lo, hi = np.array([wilson_interval(int(a), int(b)) for a, b in zip(k, n)]).T
-        p = k / np.maximum(n, 1)
+        x, p, lo, hi = _eval_curve([r for r in ev if r["split"] == split])
         ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=f"{split} (deterministic, 95 % CI)")
     ax.set_xlabel("agent steps")
     ax.set_ylabel("success rate")
@@ -61,14 +64,6 @@ def plot_curves(out: Path, title: str = "") -> Path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
-
-
-def _eval_curve(rows: list[dict]) -> tuple[np.ndarray, ...]:
-    x = np.array([float(r["timesteps"]) for r in rows])
-    k = np.array([int(r["successes"]) for r in rows])
-    n = np.array([int(r["episodes"]) for r in rows])
-    lo, hi = np.array([wilson_interval(int(a), int(b)) for a, b in zip(k, n)]).reshape(-1, 2).T
-    return x, k / np.maximum(n, 1), lo, hi
 
 
 def _rolling_success(prog: list[dict], episodes: int = 50) -> np.ndarray:
