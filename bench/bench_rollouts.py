@@ -7,6 +7,7 @@ Configurations (all on the paper's task, docs/paper_fidelity.md):
   accurate   plant step 1/960 s, the wrist pose converted to joint targets in Python every 1/240 s
   cpp-wrist  the same step; the episode's wrist path as a floating-joint trajectory on a C++ source
   step-2ms   cpp-wrist at 1/480 s        step-4ms  cpp-wrist at 1/240 s     step-8ms  at 1/120 s
+  rl-240     scenarios/floating_wrist_fast_240.yaml: step-4ms with the short lift test (the PPO runs')
 Each episode: reset, 50 agent steps of a scripted closing action through the gym env (observation
 built), then the lift test inside the last step. Configurations are timed in turn, A B C ... A B C,
 so machine noise hits all of them alike; the ratio to ``accurate`` is measured in the same run.
@@ -37,7 +38,15 @@ CONFIGS = {
     "step-2ms": dict(wrist_playback="joint_trajectory", time_step=1 / 480, wrist_command_period=1 / 240),
     "step-4ms": dict(wrist_playback="joint_trajectory", time_step=1 / 240, wrist_command_period=1 / 240),
     "step-8ms": dict(wrist_playback="joint_trajectory", time_step=1 / 120, wrist_command_period=1 / 120),
+    "rl-240": "scenarios/floating_wrist_fast_240.yaml",  # the PPO runs' configuration (short lift test)
 }
+
+
+def scenario(key):
+    """The Scenario of a configuration: keyword overrides of the default, or a scenario file."""
+    from graspgf_drake.scenario import Scenario, load_scenario
+    spec = CONFIGS[key]
+    return load_scenario(Path(__file__).resolve().parents[1] / spec) if isinstance(spec, str) else Scenario(**spec)
 
 
 def closing_action(goal, joints_normalised, step, horizon=50, close=25):
@@ -76,7 +85,6 @@ def main() -> None:
     args = ap.parse_args()
     from graspgf_drake.grasps.dataset import load
     from graspgf_drake.objects import ObjectLibrary
-    from graspgf_drake.scenario import Scenario
     from systems.grasp_env import GraspEnv
 
     ds = load(args.grasps)
@@ -84,7 +92,7 @@ def main() -> None:
     lib = ObjectLibrary(cache_dir=args.cache_dir)
     objects = {n: lib.get(n) for n in names}
     keys = args.configs.split(",")
-    envs = {k: GraspEnv(ds, objects, scenario=Scenario(**CONFIGS[k]), pattern_split="test", mix_patterns=False)
+    envs = {k: GraspEnv(ds, objects, scenario=scenario(k), pattern_split="test", mix_patterns=False)
             for k in keys}
     for k in keys:  # build every object's Diagram before timing
         for s in range(len(names)):
@@ -128,7 +136,7 @@ def main() -> None:
         from stable_baselines3.common.vec_env import SubprocVecEnv
         from systems.grasp_env import make_env_fn
         fast = keys[-1]
-        fns = [make_env_fn(args.grasps, names, args.cache_dir, seed=i, scenario=Scenario(**CONFIGS[fast]),
+        fns = [make_env_fn(args.grasps, names, args.cache_dir, seed=i, scenario=scenario(fast),
                            pattern_split="test", mix_patterns=False) for i in range(args.workers)]
         venv = SubprocVecEnv(fns, start_method="spawn")
         try:
@@ -153,7 +161,7 @@ def main() -> None:
         idx = np.linspace(0, len(ds) - 1, args.verify).astype(int)
         passed = {}
         for k in keys:
-            sc, ok, cache = Scenario(**CONFIGS[k]), [], {}
+            sc, ok, cache = scenario(k), [], {}
             for g in idx:
                 name = str(ds.object_names[ds.object_index[g]])
                 if name not in cache:

@@ -51,10 +51,11 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.evaluation.plan import NOISE_LEVELS, SPLITS, EpisodeKey, Method, RoundSampler, noise_entropy, plan
+from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_CHECKPOINT = Path("checkpoints/graspgf_primitive.pt")
+DEFAULT_CHECKPOINT = PRIMITIVE_CHECKPOINT
 NO_CHECKPOINT = {"scripted"}  # policies that need no checkpoint file
 FOLDER_SPLIT = "folder"
 SYNTHESIS_OPTIONS = ("candidates", "iterations", "verify_max", "keep")  # --synthesis-* (SynthesisSettings fields)
@@ -467,7 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--noise-policies", nargs="+", default=None, metavar="METHOD",
                     help="the methods run at the noise levels > 0 (default: all of --policies)")
     ap.add_argument("--checkpoint", nargs="*", default=[], metavar="[POLICY=]PATH",
-                    help=f"checkpoint of the policies (PATH) or of one policy (POLICY=PATH); default {DEFAULT_CHECKPOINT}")
+                    help=f"checkpoint of the policies (PATH) or of one policy (POLICY=PATH); default {_shown(str(DEFAULT_CHECKPOINT))}")
     ap.add_argument("--close-steps", type=int, default=25, help="scripted / primitive_timed: act over the last K ticks")
     ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))

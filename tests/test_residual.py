@@ -216,6 +216,19 @@ def test_train_cli_help():
         assert flag in text
 
 
+def test_init_std_sets_the_policy_std_and_refuses_a_bad_value():
+    from graspgf_drake.residual.sb3_policy import make_policy
+    from graspgf_drake.residual.train import build_parser, residual_config
+    cfg = residual_config(build_parser().parse_args(["--network", "tiny", "--init-std", "0.3"]))
+    assert cfg.network.log_std_init == pytest.approx(np.log(0.3))
+    assert residual_config(build_parser().parse_args([])).network.log_std_init == pytest.approx(np.log(0.8))
+    std = torch.exp(make_policy(cfg).log_std.detach())
+    torch.testing.assert_close(std, torch.full_like(std, 0.3))
+    for bad in ("0", "-1", "nan"):
+        with pytest.raises(SystemExit, match="--init-std"):
+            residual_config(build_parser().parse_args(["--init-std", bad]))
+
+
 def test_compare_runs_plots_each_run_and_names_a_bad_folder(tmp_path):
     from graspgf_drake.residual.plots import _rolling_success, compare_runs, main
     prog = [{"episodes": "2", "success": str(v)} for v in (1.0, 0.5, 0.0, 0.0)]

@@ -38,8 +38,7 @@ def plot_curves(out: Path, title: str = "") -> Path:
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     if prog:
         x = np.array([float(r["timesteps"]) for r in prog])
-        y = np.array([float(r["success_recent"]) for r in prog])
-        ax.plot(x, y, label="train rollouts (stochastic, last 50 episodes)")
+        ax.plot(x, _rolling_success(prog), label="train rollouts (stochastic, last 50 episodes)")
     for split in sorted({r["split"] for r in ev}):
         x, p, lo, hi = _eval_curve([r for r in ev if r["split"] == split])
         ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=f"{split} (deterministic, 95 % CI)")

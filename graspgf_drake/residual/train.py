@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -83,7 +85,12 @@ def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, patt
 def residual_config(args):
     from graspgf_drake.residual.config import NETWORKS, ResidualConfig, RewardConfig
     mode = args.baseline or ("no_scale" if args.no_scale else "no_residual" if args.no_residual else "full")
-    return ResidualConfig(mode=mode, network=NETWORKS[args.network], reward=RewardConfig(sim=args.reward_sim),
+    network = NETWORKS[args.network]
+    if args.init_std is not None:
+        if not (0 < args.init_std < 10) or not math.isfinite(args.init_std):
+            raise SystemExit(f"--init-std {args.init_std}: expected a standard deviation in (0, 10)")
+        network = dataclasses.replace(network, log_std_init=math.log(args.init_std))
+    return ResidualConfig(mode=mode, network=network, reward=RewardConfig(sim=args.reward_sim),
                           init_at_primitive=not args.plain_init)
 
 
@@ -129,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--objects", type=int, default=0, help="use only the first N training objects (0: all)")
     ap.add_argument("--out", type=Path, default=Path("out/residual"))
     ap.add_argument("--resume", action="store_true", help="continue from OUT/last.zip (+ last.state.pt)")
-    ap.add_argument("--checkpoint", type=Path, default=REPO / "checkpoints" / "graspgf_primitive.pt",
+    ap.add_argument("--checkpoint", type=Path, default=PRIMITIVE_CHECKPOINT,
                     help="GraspGF primitive (score network) checkpoint")
     ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
@@ -155,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--no-scale", action="store_true", help="ablation w/o a^s: a = a^p + a^r")
     mode.add_argument("--no-residual", action="store_true", help="ablation w/o a^r: a = a^p * a^s")
     ap.add_argument("--plain-init", action="store_true", help="the paper's plain init instead of starting at a^p")
+    ap.add_argument("--init-std", type=float, default=None,
+                    help="initial exploration std of the Gaussian policy (default 0.8, the released code's); "
+                         "a smaller one keeps early episodes near a^p when starting at the primitive")
     ap.add_argument("--reward-sim", choices=("released", "paper"), default="released",
                     help="r_sim normalisation: released (0.1, /(0.05*18)) or paper (0.09, sign)")
     ap.add_argument("--lr", type=float, default=3e-4)
