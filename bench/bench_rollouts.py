@@ -8,6 +8,7 @@ Configurations (all on the paper's task, docs/paper_fidelity.md):
   cpp-wrist  the same step; the episode's wrist path as a floating-joint trajectory on a C++ source
   step-2ms   cpp-wrist at 1/480 s        step-4ms  cpp-wrist at 1/240 s     step-8ms  at 1/120 s
   rl-240     scenarios/floating_wrist_fast_240.yaml: step-4ms with the short lift test (the PPO runs')
+  rl-120     scenarios/floating_wrist_fast_120.yaml: rl-240 at 1/120 s
 Each episode: reset, 50 agent steps of a scripted closing action through the gym env (observation
 built), then the lift test inside the last step. Configurations are timed in turn, A B C ... A B C,
 so machine noise hits all of them alike; the ratio to ``accurate`` is measured in the same run.
@@ -39,6 +40,7 @@ CONFIGS = {
     "step-4ms": dict(wrist_playback="joint_trajectory", time_step=1 / 240, wrist_command_period=1 / 240),
     "step-8ms": dict(wrist_playback="joint_trajectory", time_step=1 / 120, wrist_command_period=1 / 120),
     "rl-240": "scenarios/floating_wrist_fast_240.yaml",  # the PPO runs' configuration (short lift test)
+    "rl-120": "scenarios/floating_wrist_fast_120.yaml",  # the same at 1/120 s (a candidate)
 }
 
 

@@ -62,6 +62,8 @@ def test_fast_yaml_is_the_paper_task_with_a_larger_step_and_a_short_lift():
     fast240 = load_scenario("floating_wrist_fast_240.yaml")
     assert fast240.time_step == pytest.approx(1 / 240)
     assert dataclasses.replace(fast240, time_step=fast.time_step) == fast
+    fast120 = load_scenario("floating_wrist_fast_120.yaml")  # the candidate: only the step differs
+    assert dataclasses.replace(fast120, time_step=fast240.time_step, wrist_command_period=fast240.wrist_command_period) == fast240
     with pytest.raises(ScenarioError, match="wrist_playback"):
         load_scenario(None, wrist_playback="teleport")
 
