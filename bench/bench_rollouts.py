@@ -14,7 +14,7 @@ built), then the lift test inside the last step. Configurations are timed in tur
 so machine noise hits all of them alike; the ratio to ``accurate`` is measured in the same run.
 ``--random K`` runs K episodes of random actions uniform in [-1, 1] (PPO's early exploration) through
 the gym env in every configuration: how many end with a diverged plant (the env's
-``simulation_failed``), and the agent steps/s. ``--verify N`` lift-tests N grasps of the file in every configuration (pass rate, and how many
+``simulation_failed``), and the agent steps/s. ``--verify N`` lift-tests N grasps of the file (or of ``--verify-from`` files, split evenly) in every configuration (pass rate, and how many
 grasps verified in the accurate one also pass in each other: the transfer column).
 """
 
@@ -80,6 +80,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--objects", type=int, default=4)
     ap.add_argument("--verify", type=int, default=0, help="lift-test this many grasps per configuration")
+    ap.add_argument("--verify-from", nargs="+", default=None, metavar="NPZ",
+                    help="draw the --verify grasps evenly from these files (default: --grasps)")
+    ap.add_argument("--verify-csv", default=None, help="write the per-grasp pass table (the transfer table) here")
     ap.add_argument("--random", type=int, default=0, help="random-action episodes per configuration")
     ap.add_argument("--workers", type=int, default=0, help="also time a SubprocVecEnv of N workers (fastest config)")
     ap.add_argument("--configs", default=",".join(CONFIGS))
@@ -160,25 +163,39 @@ def main() -> None:
 
     if args.verify:
         from systems.grasp_verifier import GraspVerifier
-        idx = np.linspace(0, len(ds) - 1, args.verify).astype(int)
-        passed = {}
+        files = args.verify_from or [args.grasps]
+        picks = []  # (file, data set, grasp index): evenly spaced in each file, N split across the files
+        for f, n in zip(files, np.diff(np.linspace(0, args.verify, len(files) + 1).astype(int))):
+            d = ds if f == args.grasps else load(f)
+            picks += [(Path(f).stem, d, int(g)) for g in np.linspace(0, len(d) - 1, n).astype(int)]
+        passed, seconds = {}, {}
         for k in keys:
-            sc, ok, cache = scenario(k), [], {}
-            for g in idx:
-                name = str(ds.object_names[ds.object_index[g]])
+            sc, ok, cache, t0 = scenario(k), [], {}, time.perf_counter()
+            for _, d, g in picks:
+                name = str(d.object_names[d.object_index[g]])
                 if name not in cache:
                     cache = {name: GraspVerifier(lib.get(name), scenario=sc)}
-                ok.append(cache[name].verify(ds.joints[g], ds.wrist_pos[g], ds.wrist_quat[g],
-                                             rng=np.random.default_rng(int(g)))[0])
-            passed[k] = np.array(ok)
+                ok.append(cache[name].verify(d.joints[g], d.wrist_pos[g], d.wrist_quat[g],
+                                             rng=np.random.default_rng(g))[0])
+            passed[k], seconds[k] = np.array(ok), time.perf_counter() - t0
         ref = passed[keys[0]]
-        print(f"\nverification of {len(idx)} grasps; transfer = of those verified in {keys[0]}, how many pass here")
+        print(f"\nverification of {len(picks)} grasps of {', '.join(files)}; "
+              f"transfer = of those verified in {keys[0]}, how many pass here; reverse = of those it fails, how many pass here")
         for k in keys:
             p = passed[k]
             lo, hi = wilson_interval(int(p.sum()), len(p))
             print(f"{k:10s} pass {p.sum():3d}/{len(p)} ({p.mean():.0%}, 95% [{lo:.0%}, {hi:.0%}])  "
-                  f"transfer {np.sum(p & ref)}/{ref.sum()}")
-
+                  f"transfer {np.sum(p & ref)}/{ref.sum()}  reverse {np.sum(p & ~ref)}/{np.sum(~ref)}  "
+                  f"{seconds[k] / len(p):.2f} s per grasp")
+        for split in dict.fromkeys(sp for sp, _, _ in picks):
+            m = np.array([sp == split for sp, _, _ in picks])
+            print(f"  {split:16s} " + "  ".join(f"{k} {passed[k][m].sum()}/{m.sum()}" for k in keys))
+        if args.verify_csv:
+            with open(args.verify_csv, "w") as f:
+                f.write("file,grasp,object," + ",".join(keys) + "\n")
+                for i, (sp, d, g) in enumerate(picks):
+                    f.write(f"{sp},{g},{d.object_names[d.object_index[g]]}," + ",".join(str(int(passed[k][i])) for k in keys) + "\n")
+            print(f"per-grasp table: {args.verify_csv}")
 
 if __name__ == "__main__":
     main()

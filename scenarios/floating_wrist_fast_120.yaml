@@ -5,6 +5,7 @@
 # Earlier (bench_rollouts.py --verify 30, full lift test): 25/30 verified at 1/120 s, of the 24
 # verified in the accurate configuration 22 pass. Run the outcome check before training on it:
 #   python bench/bench_rollouts.py --configs accurate,rl-240,rl-120 --verify 200 --episodes 0
+#       --verify-from datasets/grasps/{train,seen_unseen,unseen_category}.npz
 variant: floating_wrist
 time_step: 0.008333333333333333   # 1/120 s
 policy_dt: 0.03333333333333333
