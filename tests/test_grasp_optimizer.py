@@ -163,6 +163,11 @@ def test_initial_poses_are_reachable(hand64, cylinder):
     with pytest.raises(RuntimeError, match="reachable"):
         sample_initial_poses(hand64, cylinder, 0.2, 8, dataclasses.replace(cfg, max_init_rounds=2),
                              np.random.default_rng(0))
+    plate = trimesh.creation.box((0.15, 0.02, 0.008))   # a fork-like plate lying on the table
+    plate.apply_translation([0, 0, TABLE_Z + 0.004])
+    with pytest.raises(RuntimeError, match=r"0\.8 cm above it .*too flat"):
+        sample_initial_poses(hand64, plate, TABLE_Z, 8, dataclasses.replace(cfg, max_init_rounds=3),
+                             np.random.default_rng(0))
 
 
 @pytest.fixture(scope="module")

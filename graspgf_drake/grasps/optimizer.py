@@ -155,8 +155,11 @@ def sample_initial_poses(hand: HandKinematics, mesh: trimesh.Trimesh, table_z: f
         if found >= n:
             break
     if found == 0:
-        raise RuntimeError(f"no reachable start pose in {cfg.max_init_rounds} rounds: is the "
-                           f"object above the table (table_z={table_z}, mesh z range {mesh.bounds[:, 2]})?")
+        height = mesh.bounds[1, 2] - max(mesh.bounds[0, 2], table_z)
+        raise RuntimeError(f"no reachable start pose in {cfg.max_init_rounds} rounds: every sampled palm pose "
+                           f"put the hand into the table; the object stands {100 * height:.1f} cm above it "
+                           f"(mesh z {mesh.bounds[0, 2]:.4f} to {mesh.bounds[1, 2]:.4f} m, table at {table_z:.4f} m)"
+                           + (": too flat for this hand's approach" if height < 0.02 else ""))
     pos, rot, q = np.concatenate(keep_pos), np.concatenate(keep_rot), np.concatenate(keep_q)
     if found < n:
         # Flat objects leave few collision-free approaches: repeat the ones found (the annealed
