@@ -165,6 +165,24 @@ def test_one_ppo_update_changes_the_weights():
     assert any(k.startswith("mlp_extractor.critic") for k in changed)
 
 
+def test_critic_warmup_freezes_the_actor_then_lets_it_learn():
+    from graspgf_drake.residual.callbacks import CriticWarmup, KLAdaptiveLR, actor_parameters
+    model = _tiny_ppo()  # 2 envs x 10 steps: 20 agent steps per update
+    actor0 = [p.detach().clone() for p in actor_parameters(model.policy)]
+    critic0 = model.policy.value_net.weight.detach().clone()
+    kl = KLAdaptiveLR(hold_until=40)
+    model.learn(total_timesteps=60, callback=[kl, CriticWarmup(40)])  # updates after 20, 40 frozen; 60 not
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4)  # the frozen updates' KL (0) did not raise it
+    assert not torch.equal(model.policy.value_net.weight, critic0)
+    moved = [not torch.equal(a, p) for a, p in zip(actor0, actor_parameters(model.policy))]
+    assert any(moved)  # the third update trained the actor
+    frozen = _tiny_ppo()
+    actor0 = [p.detach().clone() for p in actor_parameters(frozen.policy)]
+    frozen.learn(total_timesteps=40, callback=[CriticWarmup(40)])
+    for a, p in zip(actor0, actor_parameters(frozen.policy)):
+        torch.testing.assert_close(p, a, rtol=0, atol=0)
+
+
 def test_initialisation_reproduces_the_primitive():
     from graspgf_drake.residual.sb3_policy import make_policy
     for mode in ("full", "no_scale", "no_residual"):

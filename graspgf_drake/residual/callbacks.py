@@ -38,9 +38,10 @@ class KLAdaptiveLR(BaseCallback):
     """After each PPO update, adapt the learning rate to the update's approximate KL (read when the
     next rollout ends, before the next update; SB3 applies ``lr_schedule`` at the start of train())."""
 
-    def __init__(self, target: float = 0.016, lo: float = 1e-5, hi: float = 1e-2):
+    def __init__(self, target: float = 0.016, lo: float = 1e-5, hi: float = 1e-2, hold_until: int = 0):
         super().__init__()
         self.target, self.lo, self.hi = target, lo, hi
+        self.hold_until = hold_until  # agent steps of a frozen actor (CriticWarmup): its updates' KL is 0
         self.last_kl = float("nan")
 
     def _on_step(self) -> bool:
@@ -48,12 +49,38 @@ class KLAdaptiveLR(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         kl = self.model.logger.name_to_value.get("train/approx_kl")
-        if kl is None:
+        updated_at = self.model.num_timesteps - self.model.n_steps * self.model.n_envs  # the last update's rollout end
+        if kl is None or updated_at <= self.hold_until:
             return
         self.last_kl = float(kl)
         lr = adapt_lr(self.model.lr_schedule(1.0), self.last_kl, self.target, self.lo, self.hi)
         self.model.lr_schedule = ConstantLR(lr)
         self.model.learning_rate = lr
+
+
+def actor_parameters(policy) -> list:
+    """The parameters only the actor uses: its branch, ``action_net`` and the log-std (the shared
+    PointNet encoder is not among them)."""
+    return [*policy.mlp_extractor.actor.parameters(), *policy.action_net.parameters(), policy.log_std]
+
+
+class CriticWarmup(BaseCallback):
+    """Freeze the actor for the first ``steps`` agent steps, so PPO's first updates fit the critic to
+    the starting policy (a^p, when initialised at the primitive) instead of moving the policy on the
+    advantages of an untrained critic. The shared encoder learns from the critic meanwhile; with the
+    primitive initialisation (``action_net`` weights zero) that leaves the actor's output unchanged."""
+
+    def __init__(self, steps: int):
+        super().__init__()
+        self.steps = int(steps)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:  # before each update: frozen while the rollouts so far are warm-up
+        frozen = self.model.num_timesteps <= self.steps
+        for p in actor_parameters(self.model.policy):
+            p.requires_grad_(not frozen)
 
 
 def rng_state() -> dict:

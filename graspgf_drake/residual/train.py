@@ -165,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--init-std", type=float, default=None,
                     help="initial exploration std of the Gaussian policy (default 0.8, the released code's); "
                          "a smaller one keeps early episodes near a^p when starting at the primitive")
+    ap.add_argument("--critic-warmup", type=int, default=0, metavar="STEPS",
+                    help="agent steps during which only the critic learns (the actor frozen, the learning "
+                         "rate not adapted): the first updates fit the value of the starting policy")
     ap.add_argument("--reward-sim", choices=("released", "paper"), default="released",
                     help="r_sim normalisation: released (0.1, /(0.05*18)) or paper (0.09, sign)")
     ap.add_argument("--lr", type=float, default=3e-4)
@@ -192,7 +195,7 @@ def main(argv=None) -> int:
     from stable_baselines3.common.vec_env import VecMonitor
 
     from graspgf_drake.grasps import dataset as dsio
-    from graspgf_drake.residual.callbacks import ConstantLR, KLAdaptiveLR, TrainingMonitor, set_rng_state
+    from graspgf_drake.residual.callbacks import ConstantLR, CriticWarmup, KLAdaptiveLR, TrainingMonitor, set_rng_state
     from graspgf_drake.residual.config import ResidualConfig
     from graspgf_drake.evaluation.stats import wilson_interval
     from graspgf_drake.residual.plots import plot_curves
@@ -244,7 +247,7 @@ def main(argv=None) -> int:
                     batch_size=args.batch_size, n_epochs=args.n_epochs, gamma=0.99, gae_lambda=0.95, clip_range=0.2,
                     ent_coef=0.0, vf_coef=2.0, max_grad_norm=1.0, normalize_advantage=True, seed=args.seed,
                     device="cpu", verbose=0, policy_kwargs={"residual_config": config})
-    kl = KLAdaptiveLR(target=args.kl_target)
+    kl = KLAdaptiveLR(target=args.kl_target, hold_until=args.critic_warmup)
     eval_csv = out / "eval.csv"
 
     def evaluate(iteration: int) -> None:
@@ -278,7 +281,7 @@ def main(argv=None) -> int:
     (out / ("run.json" if state is None else f"run_resume_{it0}.json")).write_text(json.dumps({"config": config.to_dict(), "argv": sys.argv[1:] if argv is None else argv,
                                               "train_objects": train_names, "eval_objects": eval_names,
                                               "eval_data": str(eval_data) if eval_data else None}, indent=1))
-    callbacks = [kl, mon]
+    callbacks = [kl, mon] + ([CriticWarmup(args.critic_warmup)] if args.critic_warmup else [])
     if args.max_minutes:
         from stable_baselines3.common.callbacks import BaseCallback
         deadline = time.time() + 60 * args.max_minutes
