@@ -133,7 +133,7 @@ def test_manifest_counts_grasps_objects_and_yield(tmp_path):
                            d.object_pose, d.clouds)
     dsio.save(ds, tmp_path / "train.npz")
     (tmp_path / "train.npz.progress.json").write_text(json.dumps({"objects": {
-        "box_000": {"n_kept": 2, "n_tested": 5, "n_verified": 3, "t_total": 30.0},
+        "box_000": {"n_kept": 2, "n_candidates": 32, "n_tested": 5, "n_verified": 3, "t_total": 30.0},
         "box_001": {"n_kept": 2, "n_tested": 4, "n_verified": 2, "t_total": 30.0},
         "cone_000": {"n_kept": 0, "n_tested": 6, "n_verified": 0, "t_total": 20.0}}}))
     assert manifest.main([str(tmp_path)]) == 0
@@ -141,6 +141,8 @@ def test_manifest_counts_grasps_objects_and_yield(tmp_path):
     assert (m["grasps"], m["objects_with_grasps"], m["objects_processed"]) == (4, 2, 3)
     assert m["lift_tests_passed"] == 5 and m["lift_tests"] == 15 and m["no_verified_grasp"] == ["cone_000"]
     assert m["categories"]["box"]["grasps"] == 4 and "cone_000" in (tmp_path / "MANIFEST.md").read_text()
+    assert m["candidates"] == 32 and m["wall_s"] == 80.0
+    assert "| 5 / 15 | 33% | 1 min (0) | 24.0 | 3.0 |" in (tmp_path / "MANIFEST.md").read_text()  # per worker-minute
     assert manifest.main([str(tmp_path / "missing")]) == 1
 
 

@@ -34,7 +34,8 @@ def summarise_folder(folder: Path) -> dict:
         ds = dsio.load(path)
         progress_path = path.with_name(path.name + ".progress.json")
         progress = json.loads(progress_path.read_text())["objects"] if progress_path.exists() else {}
-        per_cat = defaultdict(lambda: {"objects": 0, "objects_with_grasps": 0, "grasps": 0, "tested": 0, "verified": 0})
+        per_cat = defaultdict(lambda: {"objects": 0, "objects_with_grasps": 0, "grasps": 0, "tested": 0, "verified": 0,
+                                       "candidates": 0})
         for name, entry in progress.items():
             c = per_cat[_category(name)]
             c["objects"] += 1
@@ -42,6 +43,7 @@ def summarise_folder(folder: Path) -> dict:
             c["grasps"] += int(entry.get("n_kept", 0))
             c["tested"] += int(entry.get("n_tested", 0))
             c["verified"] += int(entry.get("n_verified", 0))
+            c["candidates"] += int(entry.get("n_candidates", 0))
         tested = sum(c["tested"] for c in per_cat.values())
         verified = sum(c["verified"] for c in per_cat.values())
         splits[path.stem] = {
@@ -49,6 +51,8 @@ def summarise_folder(folder: Path) -> dict:
             "objects_processed": len(progress), "lift_tests": tested, "lift_tests_passed": verified,
             "pass_rate": verified / tested if tested else None,
             "wall_s": round(sum(float(e.get("t_total", 0.0)) for e in progress.values()), 1),
+            "optimise_s": round(sum(float(e.get("t_optimise", 0.0)) for e in progress.values()), 1),
+            "candidates": sum(c["candidates"] for c in per_cat.values()),
             "no_verified_grasp": sorted(n for n, e in progress.items() if e.get("n_kept", 0) == 0),
             "errors": {n: e["error"] for n, e in progress.items() if e.get("error")},
             "categories": dict(sorted(per_cat.items())),
@@ -68,12 +72,23 @@ def markdown(splits: dict, notes: str, commit: str) -> str:
     lines = ["# Grasp data sets", "", f"Written by `python -m graspgf_drake.grasps.manifest` at commit `{commit}`.", ""]
     if notes:
         lines += [notes, ""]
-    lines += ["| split | grasps | objects with grasps / processed | lift tests passed | pass rate | CPU time |",
-              "|---|---|---|---|---|---|"]
-    for name, s in splits.items():
-        rate = "-" if s["pass_rate"] is None else f"{s['pass_rate']:.0%}"
+    lines += ["Worker time: each object's wall time in its worker, summed (CPU time where the worker had a core "
+              "to itself; more where other jobs shared the cores).", "",
+              "| split | grasps | objects with grasps / processed | lift tests passed | pass rate | worker time "
+              "(optimising) | candidates per worker-min | kept grasps per worker-min |",
+              "|---|---|---|---|---|---|---|---|"]
+    rows = list(splits.items())
+    if len(rows) > 1:  # and all splits together
+        rows.append(("**all**", {k: sum(s[k] for _, s in rows) for k in (
+            "grasps", "objects_with_grasps", "objects_processed", "lift_tests_passed", "lift_tests", "wall_s",
+            "optimise_s", "candidates")}))
+    for name, s in rows:
+        rate = f"{s['lift_tests_passed'] / s['lift_tests']:.0%}" if s["lift_tests"] else "-"
+        minutes = s["wall_s"] / 60
+        per_min = (lambda n: f"{n / minutes:.1f}" if minutes > 0 else "-")
         lines.append(f"| {name} | {s['grasps']} | {s['objects_with_grasps']} / {s['objects_processed']} | "
-                     f"{s['lift_tests_passed']} / {s['lift_tests']} | {rate} | {s['wall_s'] / 60:.0f} min |")
+                     f"{s['lift_tests_passed']} / {s['lift_tests']} | {rate} | {minutes:.0f} min "
+                     f"({s.get('optimise_s', 0) / 60:.0f}) | {per_min(s.get('candidates', 0))} | {per_min(s['grasps'])} |")
     for name, s in splits.items():
         lines += ["", f"## {name}: per category", "", "| category | objects | with grasps | grasps | grasps per object | pass rate |",
                   "|---|---|---|---|---|---|"]
