@@ -33,6 +33,8 @@ def _pm(mean_std, scale: float = 1.0, digits: int = 3) -> str:
     m, s = mean_std
     if not math.isfinite(m):
         return "-"
+    if not math.isfinite(s):  # one seed: no spread over seeds to give
+        return f"{scale * m:.{digits}f}"
     return f"{scale * m:.{digits}f} ± {scale * s:.{digits}f}"
 
 
@@ -221,7 +223,7 @@ def write_report(records: list[dict], out: Path, markdown: Path | None = None, h
     md += ["", "Our numbers come from this project's own grasp data, trajectory patterns and Drake "
            "simulation; the paper's (Wu et al. 2023, Isaac Gym, UniDexGrasp grasps, HandoverSim patterns) are "
            "in the columns marked *paper's*, for orientation only. Success: mean ± std over seeds of the "
-           "per-seed success rate; *95 % CI*: Wilson score interval of the success pooled over all episodes. "
+           "per-seed success rate (with one seed, the rate alone); *95 % CI*: Wilson score interval of the success pooled over all episodes. "
            "Raw data: [episodes.csv](" + rel(out / "episodes.csv") + "), [summary.csv](" + rel(out / "summary.csv") + ").", ""]
     splits = _splits_of(cs)
     md += ["## Success and Posture", "",

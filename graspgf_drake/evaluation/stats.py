@@ -41,7 +41,7 @@ class Cell:
     episodes: int
     successes: int
     errors: int
-    success: tuple[float, float]       # mean, std over seeds (fraction)
+    success: tuple[float, float]       # mean, std over seeds (fraction; std NaN for one seed)
     wilson: tuple[float, float]        # 95 % interval of the pooled success
     posture: tuple[float, float]       # rad
     translation_cm: tuple[float, float]
@@ -71,10 +71,14 @@ def cells(records: list[dict]) -> dict[tuple[str, str], Cell]:
                 per[k].append(_mean_std(vals)[0])
         allr = [r for rs in seeds.values() for r in rs]
         k = sum(bool(r["success"]) for r in allr)
+
+        def over_seeds(values):  # one seed has no spread over seeds: its std is NaN, not 0
+            m, sd = _mean_std(values)
+            return (m, sd) if len(seeds) > 1 else (m, float("nan"))
         out[(method, split)] = Cell(method, split, len(seeds), len(allr), k, sum(bool(r.get("error")) for r in allr),
-                                    _mean_std(per["success"]), wilson_interval(k, len(allr)),
-                                    _mean_std(per["posture"]), _mean_std(per["translation_cm"]),
-                                    _mean_std(per["rotation"]))
+                                    over_seeds(per["success"]), wilson_interval(k, len(allr)),
+                                    over_seeds(per["posture"]), over_seeds(per["translation_cm"]),
+                                    over_seeds(per["rotation"]))
     return out
 
 
