@@ -45,9 +45,9 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
                              action_scale=task.action_scale)
     if kind in ("primitive", "primitive_timed"):
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
-        from systems.residual_policy import DEFAULT_PRIMITIVE
+        from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
         start = horizon - close_steps if kind == "primitive_timed" else 0
-        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or DEFAULT_PRIMITIVE, start_step=start)
+        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or PRIMITIVE_CHECKPOINT, start_step=start)
     if kind in LEARNED:
         from systems.residual_policy import ResidualPolicy
         path = residual_checkpoint or learned_checkpoint(kind)

@@ -21,8 +21,8 @@ import torch
 from graspgf_drake import hand_description as hd
 from graspgf_drake.residual.composition import compose_action
 from graspgf_drake.residual.config import ResidualConfig
-from graspgf_drake.residual.observation import build_obs, draw_subset
 from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
+from graspgf_drake.residual.observation import build_obs, draw_subset
 from graspgf_drake.residual.sb3_policy import load_actor, make_policy, traced_actor
 from graspgf_drake.task.observation import Observation
 

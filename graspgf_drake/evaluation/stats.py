@@ -31,6 +31,12 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return float(a.mean()), float(a.std())
 
 
+def _over_seeds(per_seed: list[float]) -> tuple[float, float]:
+    """Mean and std of per-seed values; one seed has no spread over seeds: its std is NaN, not 0."""
+    m, sd = _mean_std(per_seed)
+    return (m, sd) if len(per_seed) > 1 else (m, float("nan"))
+
+
 @dataclass
 class Cell:
     """One method on one split: per-seed means, then mean and std over seeds; pooled success."""
@@ -71,14 +77,10 @@ def cells(records: list[dict]) -> dict[tuple[str, str], Cell]:
                 per[k].append(_mean_std(vals)[0])
         allr = [r for rs in seeds.values() for r in rs]
         k = sum(bool(r["success"]) for r in allr)
-
-        def over_seeds(values):  # one seed has no spread over seeds: its std is NaN, not 0
-            m, sd = _mean_std(values)
-            return (m, sd) if len(seeds) > 1 else (m, float("nan"))
+        sd = {key: _over_seeds(v) for key, v in per.items()}
         out[(method, split)] = Cell(method, split, len(seeds), len(allr), k, sum(bool(r.get("error")) for r in allr),
-                                    over_seeds(per["success"]), wilson_interval(k, len(allr)),
-                                    over_seeds(per["posture"]), over_seeds(per["translation_cm"]),
-                                    over_seeds(per["rotation"]))
+                                    sd["success"], wilson_interval(k, len(allr)),
+                                    sd["posture"], sd["translation_cm"], sd["rotation"])
     return out
 
 
