@@ -100,8 +100,8 @@ def main() -> None:
     envs = {k: GraspEnv(ds, objects, scenario=scenario(k), pattern_split="test", mix_patterns=False)
             for k in keys}
     for k in keys:  # build every object's Diagram before timing
-        for s in range(len(names)):
-            envs[k].reset(seed=10_000 + s)
+        for name in names:
+            envs[k].reset(seed=10_000, options={"object": name})
     total = {k: [0, 0.0, 0, 0] for k in keys}
     for r in range(args.rounds):
         seeds = np.arange(args.episodes) + 100 * r
@@ -145,8 +145,9 @@ def main() -> None:
                            pattern_split="test", mix_patterns=False) for i in range(args.workers)]
         venv = SubprocVecEnv(fns, start_method="spawn")
         try:
+            for name in names:  # every worker builds every object's Diagram before timing, as above
+                venv.env_method("reset", seed=10_000, options={"object": name})
             obs = venv.reset()
-            goals = np.stack(venv.get_attr("info"))  # noqa: F841 - warm-up
             steps, t0 = 0, time.perf_counter()
             for _ in range(args.episodes * args.rounds):
                 infos = venv.get_attr("info")

@@ -264,3 +264,28 @@ def test_compare_runs_plots_each_run_and_names_a_bad_folder(tmp_path):
     with pytest.raises(SystemExit) as e:
         main([str(tmp_path / "missing"), "--out", str(tmp_path / "m.png")])
     assert e.value.code == 1
+
+
+def test_seeded_evaluation_repeats_its_episodes():
+    """The trainer's held-out curve evaluates the same episodes each time (a fixed seed): two calls
+    see the same observations; without the seed the stream moves on."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graspgf_drake.residual.train import evaluate_policy
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    env = ResidualVecEnv(DummyVecEnv([lambda: FakeTaskEnv() for _ in range(2)]), TINY, fake_primitive, seed=1)
+    seen = []
+
+    class Recorder:  # a deterministic "model" that records what it is shown
+        def predict(self, obs, deterministic=True):
+            seen.append(obs.copy())
+            return np.concatenate([np.ones(18), np.zeros(18)])[None].repeat(len(obs), 0), None
+
+    runs = []
+    for seed in (7, 7, None):
+        seen.clear()
+        res = evaluate_policy(Recorder(), env, 4, seed=seed)
+        assert len(res) == 4
+        runs.append(np.stack(seen))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.array_equal(runs[0], runs[2])

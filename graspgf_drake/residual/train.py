@@ -14,7 +14,7 @@ a KL target of 0.016 after every update.
 
 Held-out evaluation: ``--eval-data`` (e.g. seen_unseen.npz) or, without it, the last
 ``--holdout-objects`` objects of ``--data`` kept out of training; test trajectory patterns,
-deterministic policy, every ``--eval-every`` iterations. Outputs in ``--out``: progress.csv (one row
+deterministic policy, the same episodes every ``--eval-every`` iterations. Outputs in ``--out``: progress.csv (one row
 per iteration: success, time split env / learner / other, lr, KL, ...), eval.csv, success.png,
 last.zip + last.state.pt (checkpoint: weights, optimizer, lr, RNG states; every
 ``--checkpoint-every`` iterations and at the end), policy.pt (the policy alone, for
@@ -101,9 +101,12 @@ def load_primitive(path: Path):
     return PrimitivePolicy(model, jit=True)
 
 
-def evaluate_policy(model, venv, episodes: int) -> list[dict]:
-    """Run ``episodes`` episodes (rounded up to a multiple of the envs) with the mean action."""
+def evaluate_policy(model, venv, episodes: int, seed: int | None = None) -> list[dict]:
+    """Run ``episodes`` episodes (rounded up to a multiple of the envs) with the mean action; with
+    ``seed``, the same episodes at every call, so a change in the held-out curve is the policy's."""
     out = []
+    if seed is not None:
+        venv.seed(seed)
     obs = venv.reset()
     per_env = math.ceil(episodes / venv.num_envs)
     counts = np.zeros(venv.num_envs, int)
@@ -251,7 +254,7 @@ def main(argv=None) -> int:
     eval_csv = out / "eval.csv"
 
     def evaluate(iteration: int) -> None:
-        res = evaluate_policy(model, eval_env, args.eval_episodes)
+        res = evaluate_policy(model, eval_env, args.eval_episodes, seed=args.seed + 555)  # same episodes each time
         k, n = sum(r["success"] for r in res), len(res)
         lo, hi = wilson_interval(k, n)
         new = not eval_csv.exists()

@@ -78,6 +78,12 @@ class ResidualVecEnv(VecEnvWrapper):
         return None if g is None else np.asarray(g, dtype=float)
 
     # --- VecEnv API ---------------------------------------------------------------------------
+    def seed(self, seed: int | None = None):
+        """Seed the next reset of the workers and the point subsets: the same seed gives the same
+        episodes (objects, targets, trajectories, observed points) again."""
+        self.rng = np.random.default_rng(seed)
+        return self.venv.seed(seed)
+
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
         self._n_cloud = np.asarray(obs["cloud"]).shape[1]
