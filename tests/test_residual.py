@@ -289,3 +289,16 @@ def test_seeded_evaluation_repeats_its_episodes():
         runs.append(np.stack(seen))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert not np.array_equal(runs[0], runs[2])
+
+
+def test_kl_stop_and_n_steps_are_checked(tmp_path, capsys):
+    from graspgf_drake.residual.train import main
+    data = tmp_path / "d.npz"
+    data.write_bytes(b"")  # exists; the flags are refused before it is read
+    for argv, words in ((["--kl-stop", "-1"], "--kl-stop -1.0: expected a KL >= 0"),
+                        (["--kl-stop", "nan"], "--kl-stop nan"),
+                        (["--n-steps", "0"], "--n-steps 0"),
+                        (["--n-steps", "1", "--n-envs", "1"], "at least 2 samples")):
+        with pytest.raises(SystemExit):
+            main(["--data", str(data), *argv])
+        assert words in capsys.readouterr().err

@@ -175,7 +175,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="r_sim normalisation: released (0.1, /(0.05*18)) or paper (0.09, sign)")
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--kl-target", type=float, default=0.016)
-    ap.add_argument("--n-steps", type=int, default=50)
+    ap.add_argument("--kl-stop", type=float, default=0.0, metavar="KL",
+                    help="end an update's epochs early once its KL to the rollout policy passes 1.5 x KL "
+                         "(Stable-Baselines3's target_kl; 0: off, the paper's setting)")
+    ap.add_argument("--n-steps", type=int, default=50,
+                    help="agent steps per env per PPO iteration (50: one episode each; the paper's 100 envs "
+                         "give 5 000 samples an update, 2 envs x 50 give 100)")
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--n-epochs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
@@ -191,6 +196,10 @@ def main(argv=None) -> int:
         ap.error("--vec ray / --ray-address: ray is not installed (pip install -e '.[ray]')")
     if not args.data.exists():
         ap.error(f"--data {args.data} does not exist")
+    if not (args.kl_stop >= 0 and math.isfinite(args.kl_stop)):
+        ap.error(f"--kl-stop {args.kl_stop}: expected a KL >= 0 (0: off)")
+    if args.n_steps < 1 or args.n_steps * args.n_envs < 2:
+        ap.error(f"--n-steps {args.n_steps} with --n-envs {args.n_envs}: PPO needs at least 2 samples an update")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
     torch.set_num_threads(args.threads)
@@ -243,12 +252,14 @@ def main(argv=None) -> int:
 
     if state:
         model = PPO.load(out / "last.zip", env=env, device="cpu")
+        model.target_kl = args.kl_stop or None
         set_rng_state(state["rng"])
         env.venv.rng.bit_generator.state = state["vec_rng"]
     else:
         model = PPO(ResidualActorCriticPolicy, env, learning_rate=ConstantLR(args.lr), n_steps=args.n_steps,
                     batch_size=args.batch_size, n_epochs=args.n_epochs, gamma=0.99, gae_lambda=0.95, clip_range=0.2,
                     ent_coef=0.0, vf_coef=2.0, max_grad_norm=1.0, normalize_advantage=True, seed=args.seed,
+                    target_kl=args.kl_stop or None,
                     device="cpu", verbose=0, policy_kwargs={"residual_config": config})
     kl = KLAdaptiveLR(target=args.kl_target, hold_until=args.critic_warmup)
     eval_csv = out / "eval.csv"
