@@ -74,3 +74,14 @@ def test_cli_table_unpaired_and_errors(tmp_path, capsys):
     assert main([str(a), str(short), "--allow-unpaired"]) == 0
     assert main([str(tmp_path / "missing"), str(a)]) == 2
     assert "no results file" in capsys.readouterr().err
+
+
+def test_method_names_with_a_colon(tmp_path, capsys):
+    """``primitive:nocoll`` is one method: the path is the part before the first ':' that exists."""
+    run = tmp_path / "run"
+    run.mkdir()
+    _write(run / "episodes.jsonl", [_rec("primitive:nocoll", "s", "o", 0, True), _rec("primitive", "s", "o", 0, False)])
+    assert main([f"{run}:primitive:nocoll", f"{run}:primitive"]) == 0
+    assert "| s | 1 | 100.0 %" in capsys.readouterr().out
+    assert main([f"{run}:nocoll", f"{run}:primitive"]) == 2
+    assert "no episodes of method 'nocoll'" in capsys.readouterr().err

@@ -129,10 +129,15 @@ def pair(records_a: list[dict], method_a: str, records_b: list[dict], method_b: 
 
 
 def _side(text: str) -> tuple[Path, str | None]:
-    path, sep, method = text.rpartition(":")
-    if sep and path and not Path(text).exists():
-        return Path(path), method
-    return Path(text), None
+    """``PATH[:METHOD]`` -> (path, method or None). A method name may hold ':' itself
+    (``primitive:nocoll``), so the path is the shortest prefix before a ':' that exists."""
+    if Path(text).exists():
+        return Path(text), None
+    cuts = [i for i, c in enumerate(text) if c == ":"]
+    for i in cuts:
+        if i and Path(text[:i]).exists():
+            return Path(text[:i]), text[i + 1:] or None
+    return (Path(text[:cuts[0]]), text[cuts[0] + 1:] or None) if cuts and cuts[0] else (Path(text), None)
 
 
 def markdown(name_a: str, name_b: str, rows: list[Paired]) -> str:
