@@ -19,13 +19,14 @@ not use the same grasp files and is refused.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from graspgf_drake.evaluation.plan import EpisodeKey
 from graspgf_drake.evaluation.stats import wilson_interval
+from graspgf_drake.evaluation.store import ResultsError, load_records
 
 
 class CompareError(ValueError):
@@ -33,27 +34,20 @@ class CompareError(ValueError):
 
 
 def read_records(path: Path | str) -> list[dict]:
-    """The episode records of a run folder or a results file, read only (a torn last line of a
-    killed run is skipped, not cut off: this never writes)."""
+    """The episode records of a run folder or a results file, read only (``store.load_records``:
+    a torn last line of a killed run is skipped, never cut off)."""
     p = Path(path)
     if p.is_dir():
         p = p / "episodes.jsonl"
     if not p.is_file():
         raise CompareError(f"{path}: no results file (expected a run folder with episodes.jsonl, or the file)")
-    data = p.read_bytes()
-    records = []
-    lines = data.splitlines()
-    if data and not data.endswith(b"\n"):
-        lines = lines[:-1]  # torn last line of a killed run
-    for n, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        try:
-            r = json.loads(line)
-            _ = (r["method"], r["split"], int(r["seed"]), r["object"], int(r["round"]), r["success"])
-        except (ValueError, KeyError, TypeError) as e:
-            raise CompareError(f"{p}: line {n} is not an episode record ({e})") from None
-        records.append(r)
+    try:
+        records = load_records(p)
+    except ResultsError as e:
+        raise CompareError(str(e)) from None
+    for r in records:
+        if "success" not in r:
+            raise CompareError(f"{p}: an episode record without 'success' ({EpisodeKey.from_record(r).id})")
     return records
 
 

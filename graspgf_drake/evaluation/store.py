@@ -91,17 +91,22 @@ class ResultStore:
 
 
 def load_records(path: Path | str) -> list[dict]:
-    """The episode records of a results file (read-only; a torn last line is ignored)."""
+    """The episode records of a results file (read-only: a torn last line, the tail of a running or
+    killed evaluation, is ignored, not cut off). Any other line that is not an episode record is an
+    error naming it, as :class:`ResultStore` makes it."""
     path = Path(path)
     if not path.is_file():
         raise ResultsError(f"{path}: no such results file")
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1  # what follows the last newline is a torn (or empty) tail
     out: dict[str, dict] = {}
-    for line in path.read_bytes().split(b"\n"):
+    for n, line in enumerate(data[:end].splitlines(), 1):
         if not line.strip():
             continue
         try:
             r = json.loads(line)
-        except ValueError:
-            continue  # the torn tail of a running or killed evaluation
-        out.setdefault(EpisodeKey.from_record(r).id, r)
+            key = EpisodeKey.from_record(r).id
+        except (ValueError, KeyError, TypeError) as e:
+            raise ResultsError(f"{path}: line {n} is not an episode record ({e})") from None
+        out.setdefault(key, r)
     return list(out.values())
