@@ -50,6 +50,7 @@ def lift_seconds(lift, dt: float) -> float:
 
 def agreement(scenario, lifts, policy_kinds, episodes, n_objects, cache_dir, seed=0):
     """Per policy and candidate: a list of (full success, candidate success) pairs."""
+    from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
     from graspgf_drake.grasps.dataset import load
     from graspgf_drake.objects import ObjectLibrary
     from graspgf_drake.task.sampler import EpisodeSampler
@@ -59,7 +60,7 @@ def agreement(scenario, lifts, policy_kinds, episodes, n_objects, cache_dir, see
     lib = ObjectLibrary(cache_dir=cache_dir)
     out = {k: {name: [] for name in lifts} for k in policy_kinds}
     for kind in policy_kinds:
-        policy = make_policy(kind, Path("checkpoints/graspgf_primitive.pt"), task=scenario.task)
+        policy = make_policy(kind, PRIMITIVE_CHECKPOINT, task=scenario.task)
         for si, split in enumerate(SPLITS):
             ds = load(f"datasets/grasps/{split}.npz")
             names = [str(ds.object_names[i]) for i in np.linspace(0, len(ds.object_names) - 1, n_objects).astype(int)]

@@ -9,7 +9,7 @@ centres (same weights): hit rate, per-tick latency p50/p95 and the cosine betwee
 a^p (mean and 5th percentile). Use trained weights for the accuracy numbers (``--checkpoint-*``).
 
     python bench/bench_score.py [--threads 1] [--arch small released] [--trajectories 8 --data grasps.npz]
-        [--checkpoint-small checkpoints/graspgf_primitive.pt] [--checkpoint-released out/released/best.pt]
+        [--checkpoint-small checkpoints/graspgf_primitive_1592.pt] [--checkpoint-released out/released/best.pt]
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's package, not an installed one
 
 from graspgf_drake import hand_description as hd
+from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 from graspgf_drake.score.checkpoint import load_score_model
 from graspgf_drake.score.primitive import PrimitivePolicy, primitive_action
 from graspgf_drake.score.score_net import ScoreNet, arch_config
@@ -170,7 +171,7 @@ def main() -> None:
     p.add_argument("--train-steps", type=int, default=10)
     p.add_argument("--trajectories", type=int, default=0, help="approach episodes for the cache / centres accuracy")
     p.add_argument("--data", type=Path, help="grasp data set for the trajectories (default: synthetic)")
-    p.add_argument("--checkpoint-small", default="checkpoints/graspgf_primitive.pt")
+    p.add_argument("--checkpoint-small", default=str(PRIMITIVE_CHECKPOINT))
     p.add_argument("--checkpoint-released", default=None)
     p.add_argument("--encodings", action="store_true", help="also compare raw vs sincos joint encoding (tiny net)")
     a = p.parse_args()

@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     ap.add_argument("--residual-checkpoint", type=Path, default=None,
                     help="trained policy for a learned --policy (default checkpoints/residual/<name>.pt)")
     ap.add_argument("--checkpoint", type=Path, default=None,
-                    help="GraspGF primitive checkpoint (default: checkpoints/graspgf_primitive.pt; a learned "
+                    help="GraspGF primitive checkpoint (default: checkpoints/graspgf_primitive_1592.pt; a learned "
                          "policy: the primitive.pt it was trained on, beside its checkpoint)")
     ap.add_argument("--patterns", choices=("train", "test"), default="test", help="trajectory pattern split")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))

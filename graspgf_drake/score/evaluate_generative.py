@@ -1,7 +1,7 @@
 """Generative check of a trained GraspGF: sample grasp joints from noise, verify them in Drake.
 
     python -m graspgf_drake.score.evaluate_generative --grasps data/grasps/unseen_category.npz \
-        --checkpoint checkpoints/graspgf_primitive.pt --objects 10 --samples 2
+        --checkpoint checkpoints/graspgf_primitive_1592.pt --objects 10 --samples 2
 
 For held-out (o, b) pairs (each verified grasp's object cloud and wrist pose), joints are sampled
 with the probability-flow ODE from t = 1 to 0 and lift-tested twice with the same verifier that
@@ -19,12 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
+
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--grasps", type=Path, required=True, help="held-out verified grasp set (o, b pairs)")
-    ap.add_argument("--checkpoint", type=Path, default=Path("checkpoints/graspgf_primitive.pt"))
+    ap.add_argument("--checkpoint", type=Path, default=PRIMITIVE_CHECKPOINT,
+                    help="score network checkpoint (default: the committed primitive, graspgf_drake.model_paths)")
     ap.add_argument("--objects", type=int, default=10)
     ap.add_argument("--samples", type=int, default=2, help="sampled joint vectors per (o, b)")
     ap.add_argument("--steps", type=int, default=100, help="ODE steps")

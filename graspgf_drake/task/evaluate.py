@@ -5,7 +5,7 @@ splits and seeds, all cores, resumable, a Markdown report) use ``python -m grasp
 
     python -m graspgf_drake.task.evaluate --grasps data/grasps/seen_unseen.npz --policy scripted --episodes 40
     python -m graspgf_drake.task.evaluate --grasps data/grasps/unseen_category.npz --policy primitive \
-        --checkpoint checkpoints/graspgf_primitive.pt --no-collision-approach
+        --checkpoint checkpoints/graspgf_primitive_1592.pt --no-collision-approach
     python -m graspgf_drake.task.evaluate --grasps datasets/grasps/held_out.npz --folder my_meshes [--units mm]
 
 Objects of your own meshes (``folder_...``, from ``synthesize --folder``) need the same ``--folder``
@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 from graspgf_drake.grasps import dataset as dsio
 from graspgf_drake.task.metrics import EvalSummary, summarise
 from systems.policies import POLICIES, make_policy
@@ -67,7 +68,8 @@ def main(argv=None) -> None:
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--grasps", type=Path, required=True, help="verified grasp set of the split to evaluate")
     ap.add_argument("--policy", choices=POLICIES, default="scripted")
-    ap.add_argument("--checkpoint", type=Path, default=Path("checkpoints/graspgf_primitive.pt"))
+    ap.add_argument("--checkpoint", type=Path, default=PRIMITIVE_CHECKPOINT,
+                    help="GraspGF primitive checkpoint (default: the committed one, graspgf_drake.model_paths)")
     ap.add_argument("--episodes", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--patterns", choices=("train", "test"), default="test")
