@@ -68,6 +68,17 @@ def test_fast_yaml_is_the_paper_task_with_a_larger_step_and_a_short_lift():
         load_scenario(None, wrist_playback="teleport")
 
 
+def test_rl_960_yaml_is_the_accurate_step_with_only_the_outcome_neutral_levers():
+    # issue 17's training configuration: the accurate plant step; only the C++ wrist path and the short
+    # lift test differ from the paper's configuration (both measured outcome-neutral, docs/rollout_speed.md)
+    rl960, paper, fast = (load_scenario(f) for f in ("floating_wrist_rl_960.yaml", "floating_wrist.yaml",
+                                                     "floating_wrist_fast.yaml"))
+    assert rl960.time_step == paper.time_step == pytest.approx(1 / 960)
+    assert rl960.wrist_playback == "joint_trajectory" and rl960.task.lift == fast.task.lift
+    assert dataclasses.replace(rl960, wrist_playback=paper.wrist_playback,
+                               task=dataclasses.replace(rl960.task, lift=paper.task.lift)) == paper
+
+
 def test_wrist_path_continues_on_the_current_yaw_branch():
     """A path that crossed yaw = pi: the next path (the lift's) starts where the wrist is, not 2 pi away."""
     st = build_station(Scenario(wrist_playback="joint_trajectory"))
