@@ -302,3 +302,14 @@ def test_kl_stop_and_n_steps_are_checked(tmp_path, capsys):
         with pytest.raises(SystemExit):
             main(["--data", str(data), *argv])
         assert words in capsys.readouterr().err
+
+
+def test_drop_rows_after_sets_the_killed_segments_rows_aside(tmp_path):
+    from graspgf_drake.residual.callbacks import drop_rows_after
+    path = tmp_path / "eval.csv"
+    path.write_text("iteration,timesteps,success\n40,4000,0.2\n80,8000,0.3\n120,12000,0.1\n")
+    assert drop_rows_after(path, 80) == 1
+    assert path.read_text().splitlines() == ["iteration,timesteps,success", "40,4000,0.2", "80,8000,0.3"]
+    side = tmp_path / "eval.discarded_after_80.csv"
+    assert side.read_text().splitlines() == ["iteration,timesteps,success", "120,12000,0.1"]
+    assert drop_rows_after(path, 80) == 0 and drop_rows_after(tmp_path / "none.csv", 3) == 0

@@ -152,9 +152,17 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
               "--vec", "dummy", "--network", "tiny", "--eval-every", "0", "--no-progress", "--holdout-objects", "0"]
     assert main(common + ["--total-steps", "50"]) == 0
     assert (out / "last.zip").exists() and (out / "last.state.pt").exists() and (out / "success.png").exists()
+    # a killed segment: it logged iteration 2 after the checkpoint of iteration 1, then died
+    with open(out / "progress.csv", newline="") as f:
+        header, first = list(csv.reader(f))
+    killed = [("2" if h == "iteration" else "-7") for h in header]
+    with open(out / "progress.csv", "a", newline="") as f:
+        csv.writer(f).writerow(killed)
     assert main(common + ["--total-steps", "100", "--resume"]) == 0
     rows = list(csv.DictReader(open(out / "progress.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
+    assert rows[0] == dict(zip(header, first))  # the kept row untouched, the killed one set aside:
+    assert list(csv.reader(open(out / "progress.discarded_after_1.csv"))) == [header, killed]
     pol = ResidualPolicy.from_checkpoint(out / "policy.pt")
     assert pol.config.network.points == 64 and pol.primitive is not None
     # the primitive it learned on travels with it and is the one it loads by default

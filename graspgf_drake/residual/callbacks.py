@@ -105,6 +105,37 @@ def save_checkpoint(model, path: Path, extra: dict) -> None:
     os.replace(str(tmp) + ".state.pt", str(path) + ".state.pt")
 
 
+def drop_rows_after(csv_path: Path, iteration: int) -> int:
+    """Before a resumed run appends to ``csv_path`` (progress.csv, eval.csv): move the rows of
+    iterations after ``iteration`` (the checkpoint it resumes from) to ``<name>.discarded_after_<iteration>.csv``
+    beside it. Those iterations belong to the killed segment and are run again, so left in place they
+    would appear twice. Returns the number of rows moved; the file is rewritten atomically."""
+    csv_path = Path(csv_path)
+    if not csv_path.exists():
+        return 0
+    with open(csv_path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return 0
+    header, body = rows[0], rows[1:]
+    col = header.index("iteration")
+    keep = [r for r in body if r and int(r[col]) <= iteration]
+    gone = [r for r in body if r and int(r[col]) > iteration]
+    if not gone:
+        return 0
+    side = csv_path.with_name(f"{csv_path.stem}.discarded_after_{iteration}.csv")
+    with open(side, "a", newline="") as f:
+        w = csv.writer(f)
+        if f.tell() == 0:
+            w.writerow(header)
+        w.writerows(gone)
+    tmp = csv_path.with_name(csv_path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        csv.writer(f).writerows([header] + keep)
+    os.replace(tmp, csv_path)
+    return len(gone)
+
+
 class TrainingMonitor(BaseCallback):
     """Per PPO iteration: the time split, episode outcomes, a CSV row, the progress bar, checkpoints
     every ``checkpoint_every`` iterations, and ``evaluate(iteration)`` every ``eval_every``."""
