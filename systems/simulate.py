@@ -15,7 +15,7 @@ baseline), ``residual`` / ``ppo`` / ``ppo_goal`` / ``no_scale`` / ``no_residual`
 by ``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default
 checkpoints/residual/<name>.pt, each on the primitive it was trained on; ``residual`` is GraspGF's
 full method), ``auto`` (the default: ``scripted``). ``auto`` will pick the residual policy once a
-trained one beats the privileged closer; today none does (docs/results.md, 80 episodes per split:
+trained one beats the privileged closer; today none does (docs/results.md and docs/results_log.md; in the RL configuration, 80 episodes per split:
 residual after 100k PPO steps 41-43 %, primitive_timed 38-44 %, scripted 78-84 %; on the demo
 object the residual lifted it in 0 of 3 seeds in this accurate configuration, 1 of 3 in the RL one),
 so the demo shows the simulated grasp and lift with the scripted closer and names it.
