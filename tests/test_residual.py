@@ -313,3 +313,7 @@ def test_drop_rows_after_sets_the_killed_segments_rows_aside(tmp_path):
     side = tmp_path / "eval.discarded_after_80.csv"
     assert side.read_text().splitlines() == ["iteration,timesteps,success", "120,12000,0.1"]
     assert drop_rows_after(path, 80) == 0 and drop_rows_after(tmp_path / "none.csv", 3) == 0
+    with open(path, "a") as f:
+        f.write("120,1200")  # torn by a kill
+    assert drop_rows_after(path, 80) == 1 and path.read_text().splitlines()[-1] == "80,8000,0.3"
+    assert side.read_text().splitlines()[-1] == "120,1200"

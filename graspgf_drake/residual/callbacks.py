@@ -109,7 +109,8 @@ def drop_rows_after(csv_path: Path, iteration: int) -> int:
     """Before a resumed run appends to ``csv_path`` (progress.csv, eval.csv): move the rows of
     iterations after ``iteration`` (the checkpoint it resumes from) to ``<name>.discarded_after_<iteration>.csv``
     beside it. Those iterations belong to the killed segment and are run again, so left in place they
-    would appear twice. Returns the number of rows moved; the file is rewritten atomically."""
+    would appear twice; so does a row torn by the kill. Returns the number of rows moved; the file is
+    rewritten atomically."""
     csv_path = Path(csv_path)
     if not csv_path.exists():
         return 0
@@ -119,8 +120,9 @@ def drop_rows_after(csv_path: Path, iteration: int) -> int:
         return 0
     header, body = rows[0], rows[1:]
     col = header.index("iteration")
-    keep = [r for r in body if r and int(r[col]) <= iteration]
-    gone = [r for r in body if r and int(r[col]) > iteration]
+    whole = [r for r in body if len(r) == len(header) and r[col].isdigit()]  # a kill may tear the last row
+    keep = [r for r in whole if int(r[col]) <= iteration]
+    gone = [r for r in body if r and r not in keep]
     if not gone:
         return 0
     side = csv_path.with_name(f"{csv_path.stem}.discarded_after_{iteration}.csv")
