@@ -105,11 +105,17 @@ def save_checkpoint(model, path: Path, extra: dict) -> None:
     os.replace(str(tmp) + ".state.pt", str(path) + ".state.pt")
 
 
+def discarded_rows_path(csv_path: Path, iteration: int) -> Path:
+    """Where :func:`drop_rows_after` puts the rows it sets aside: ``<name>.discarded_after_<iteration>.csv``."""
+    csv_path = Path(csv_path)
+    return csv_path.with_name(f"{csv_path.stem}.discarded_after_{iteration}.csv")
+
+
 def drop_rows_after(csv_path: Path, iteration: int) -> int:
     """Before a resumed run appends to ``csv_path`` (progress.csv, eval.csv): move the rows of
-    iterations after ``iteration`` (the checkpoint it resumes from) to ``<name>.discarded_after_<iteration>.csv``
-    beside it. Those iterations belong to the killed segment and are run again, so left in place they
-    would appear twice; so does a row torn by the kill. Returns the number of rows moved; the file is
+    iterations after ``iteration`` (the checkpoint it resumes from) to :func:`discarded_rows_path`.
+    Those iterations belong to the killed segment and are run again, so left in place they would
+    appear twice; so does a row torn by the kill. Returns the number of rows moved; the file is
     rewritten atomically."""
     csv_path = Path(csv_path)
     if not csv_path.exists():
@@ -118,15 +124,14 @@ def drop_rows_after(csv_path: Path, iteration: int) -> int:
         rows = list(csv.reader(f))
     if not rows:
         return 0
-    header, body = rows[0], rows[1:]
-    col = header.index("iteration")
-    whole = [r for r in body if len(r) == len(header) and r[col].isdigit()]  # a kill may tear the last row
-    keep = [r for r in whole if int(r[col]) <= iteration]
-    gone = [r for r in body if r and r not in keep]
+    header, col = rows[0], rows[0].index("iteration")
+    keep, gone = [], []
+    for r in filter(None, rows[1:]):
+        whole = len(r) == len(header) and r[col].isdigit()  # a kill may tear the last row
+        (keep if whole and int(r[col]) <= iteration else gone).append(r)
     if not gone:
         return 0
-    side = csv_path.with_name(f"{csv_path.stem}.discarded_after_{iteration}.csv")
-    with open(side, "a", newline="") as f:
+    with open(discarded_rows_path(csv_path, iteration), "a", newline="") as f:
         w = csv.writer(f)
         if f.tell() == 0:
             w.writerow(header)
