@@ -183,6 +183,22 @@ def test_critic_warmup_freezes_the_actor_then_lets_it_learn():
         torch.testing.assert_close(p, a, rtol=0, atol=0)
 
 
+def test_learner_threads_widen_only_the_update():
+    from graspgf_drake.residual.callbacks import LearnerThreads
+    with pytest.raises(ValueError, match="thread counts"):
+        LearnerThreads(0)
+    model = _tiny_ppo()  # 2 envs x 10 steps: 20 agent steps per update
+    before = torch.get_num_threads()
+    try:
+        cb = LearnerThreads(learner=2, rollout=1)
+        model.learn(total_timesteps=40, callback=[cb])
+        # two rollouts, each followed by an update; the last switch puts the rollout count back
+        assert cb.seen == [1, 2, 1, 2, 1]
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_initialisation_reproduces_the_primitive():
     from graspgf_drake.residual.sb3_policy import make_policy
     for mode in ("full", "no_scale", "no_residual"):

@@ -83,6 +83,36 @@ class CriticWarmup(BaseCallback):
             p.requires_grad_(not frozen)
 
 
+class LearnerThreads(BaseCallback):
+    """Torch threads: ``learner`` during PPO's update, ``rollout`` while collecting. During the update
+    the rollout workers wait, so their cores are free for the learner (docs/rollout_speed.md measured
+    ~20 % of the cores idle with a single-threaded learner); during the rollout the main process (a^p
+    for all workers, the policy's forward) shares the cores with the workers and stays narrow."""
+
+    def __init__(self, learner: int, rollout: int = 1):
+        super().__init__()
+        if learner < 1 or rollout < 1:
+            raise ValueError(f"LearnerThreads: thread counts must be >= 1, got learner {learner}, rollout {rollout}")
+        self.learner, self.rollout = int(learner), int(rollout)
+        self.seen: list[int] = []  # torch's thread count at each switch (for tests and logs)
+
+    def _set(self, n: int) -> None:
+        torch.set_num_threads(n)
+        self.seen.append(torch.get_num_threads())
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        self._set(self.rollout)
+
+    def _on_rollout_end(self) -> None:  # PPO's train() runs next
+        self._set(self.learner)
+
+    def _on_training_end(self) -> None:
+        self._set(self.rollout)
+
+
 def rng_state() -> dict:
     return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "random": random.getstate()}
 

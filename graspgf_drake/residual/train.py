@@ -184,7 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--n-epochs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=1, help="torch threads of the learner")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads of the main process while rollouts run (a^p, the policy's forward)")
+    ap.add_argument("--learner-threads", type=int, default=0, metavar="N",
+                    help="torch threads during PPO's update, when the rollout workers wait (0: as --threads)")
     ap.add_argument("--no-progress", action="store_true", help="no tqdm bar")
     return ap
 
@@ -198,6 +201,8 @@ def main(argv=None) -> int:
         ap.error(f"--data {args.data} does not exist")
     if not (args.kl_stop >= 0 and math.isfinite(args.kl_stop)):
         ap.error(f"--kl-stop {args.kl_stop}: expected a KL >= 0 (0: off)")
+    if args.threads < 1 or args.learner_threads < 0:
+        ap.error(f"--threads {args.threads} / --learner-threads {args.learner_threads}: expected >= 1 / >= 0")
     if args.n_steps < 1 or args.n_steps * args.n_envs < 2:
         ap.error(f"--n-steps {args.n_steps} with --n-envs {args.n_envs}: PPO needs at least 2 samples an update")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -207,7 +212,8 @@ def main(argv=None) -> int:
     from stable_baselines3.common.vec_env import VecMonitor
 
     from graspgf_drake.grasps import dataset as dsio
-    from graspgf_drake.residual.callbacks import ConstantLR, CriticWarmup, KLAdaptiveLR, TrainingMonitor, set_rng_state
+    from graspgf_drake.residual.callbacks import (ConstantLR, CriticWarmup, KLAdaptiveLR, LearnerThreads,
+                                                  TrainingMonitor, set_rng_state)
     from graspgf_drake.residual.config import ResidualConfig
     from graspgf_drake.evaluation.stats import wilson_interval
     from graspgf_drake.residual.plots import plot_curves
@@ -302,6 +308,8 @@ def main(argv=None) -> int:
                                               "train_objects": train_names, "eval_objects": eval_names,
                                               "eval_data": str(eval_data) if eval_data else None}, indent=1))
     callbacks = [kl, mon] + ([CriticWarmup(args.critic_warmup)] if args.critic_warmup else [])
+    if args.learner_threads and args.learner_threads != args.threads:
+        callbacks.append(LearnerThreads(args.learner_threads, args.threads))
     if args.max_minutes:
         from stable_baselines3.common.callbacks import BaseCallback
         deadline = time.time() + 60 * args.max_minutes
