@@ -345,3 +345,19 @@ def test_cli_writes_checkpoint_and_plot(tmp_path):
     assert e.value.code == 1
     with pytest.raises(gds.DatasetError):
         main(["--data", str(tmp_path / "nope.npz"), "--out", str(tmp_path / "run2"), "--debug"])
+
+
+def test_training_needs_neither_drake_nor_trimesh(tmp_path):
+    """A GPU machine with only numpy and torch trains the score network: the data set format and the
+    trainer do not import the object library (trimesh) or Drake."""
+    import subprocess
+    import sys
+    data = gds.save(make_dataset(2, 4, seed=2), tmp_path / "train.npz")
+    code = ("import sys\n"
+            "for m in ('trimesh', 'pydrake', 'manifold3d'): sys.modules[m] = None  # importing them fails\n"
+            "from graspgf_drake.score.train import main\n"
+            f"main(['--data', {str(data)!r}, '--out', {str(tmp_path / 'run')!r}, '--epochs', '1', "
+            "'--batch-size', '4', '--device', 'cpu'])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert (tmp_path / "run" / "last.pt").is_file()
