@@ -199,6 +199,23 @@ def test_learner_threads_widen_only_the_update():
         torch.set_num_threads(before)
 
 
+def test_a_run_keeps_its_primitive(tmp_path):
+    from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
+    from graspgf_drake.residual.train import primitive_checkpoint
+    out, given = tmp_path / "run", tmp_path / "mine.pt"
+    assert primitive_checkpoint(None, out, False, None) == PRIMITIVE_CHECKPOINT
+    assert primitive_checkpoint(None, out, True, None) == PRIMITIVE_CHECKPOINT  # nothing saved yet
+    out.mkdir()
+    (out / "primitive.pt").write_bytes(b"x")
+    assert primitive_checkpoint(None, out, True, None) == out / "primitive.pt"  # resumed: the run's own
+    assert primitive_checkpoint(given, out, True, None) == given  # unless one is asked for
+    actor = tmp_path / "other" / "policy.pt"
+    actor.parent.mkdir()
+    assert primitive_checkpoint(None, out, False, actor) == PRIMITIVE_CHECKPOINT
+    (actor.parent / "primitive.pt").write_bytes(b"y")
+    assert primitive_checkpoint(None, out, False, actor) == actor.parent / "primitive.pt"
+
+
 def test_initialisation_reproduces_the_primitive():
     from graspgf_drake.residual.sb3_policy import make_policy
     for mode in ("full", "no_scale", "no_residual"):

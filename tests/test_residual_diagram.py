@@ -171,6 +171,24 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     assert (out / "primitive.pt").read_bytes() == Path(DEFAULT_PRIMITIVE).read_bytes()
     assert primitive_of(tmp_path / "elsewhere" / "policy.pt") == DEFAULT_PRIMITIVE
 
+    # continued from the exported actor alone (a fresh clone has policy.pt, not last.zip): the actor's
+    # own weights and std carry over; with the critic warming up the whole run, they stay as they were
+    import json
+
+    import torch
+    out2 = tmp_path / "continued"
+    cont = [a if a != str(out) else str(out2) for a in common]
+    with pytest.raises(SystemExit):
+        main(cont + ["--init-actor", str(out / "policy.pt"), "--resume"])
+    with pytest.raises(SystemExit):
+        main(cont + ["--init-actor", str(out / "policy.pt"), "--baseline", "ppo"])  # it holds 'full'
+    assert main(cont + ["--init-actor", str(out / "policy.pt"), "--total-steps", "50", "--critic-warmup", "50"]) == 0
+    a, b = (torch.load(p, weights_only=False)["actor"] for p in (out / "policy.pt", out2 / "policy.pt"))
+    own = [k for k in a if k.startswith(("mlp_extractor.actor", "action_net")) or k == "log_std"]
+    assert own and all(torch.equal(a[k], b[k]) for k in own)
+    run = json.loads((out2 / "run.json").read_text())
+    assert run["init_actor"]["num_timesteps"] == 100 and run["primitive"] == str(out / "primitive.pt")
+
 
 def test_primitive_in_workers_matches_the_batched_one(spec):
     from stable_baselines3.common.vec_env import DummyVecEnv

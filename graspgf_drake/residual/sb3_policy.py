@@ -108,6 +108,12 @@ def export_actor(policy: ResidualActorCriticPolicy, config: ResidualConfig, path
     os.replace(tmp, path)
 
 
+def copy_actor(src: ResidualActorCriticPolicy, dst: ResidualActorCriticPolicy) -> None:
+    """Copy the actor's weights (encoder, actor branch, action_net, log_std) of ``src`` into ``dst``;
+    ``dst``'s critic stays as it is."""
+    dst.load_state_dict({k: v for k, v in src.state_dict().items() if _is_actor_key(k)}, strict=False)
+
+
 def load_actor(path, device: str = "cpu") -> tuple[ResidualActorCriticPolicy, ResidualConfig, dict]:
     """A policy with the exported actor's weights (critic left at its init) and its config."""
     d = torch.load(path, map_location=device, weights_only=False)

@@ -2,6 +2,8 @@
 
     python -m graspgf_drake.residual.train --data datasets/grasps/train.npz --out out/residual
     python -m graspgf_drake.residual.train --out out/residual --resume          # after a kill
+    python -m graspgf_drake.residual.train --init-actor checkpoints/residual/ppo_goal.pt --out out/more
+                 # on from a committed actor on a fresh clone (no last.zip there): a new critic and optimizer
     python -m graspgf_drake.residual.train --baseline ppo --out out/ppo         # PPO from scratch
     python -m graspgf_drake.residual.train --no-scale --out out/no_scale        # ablation w/o a^s
 
@@ -94,6 +96,19 @@ def residual_config(args):
                           init_at_primitive=not args.plain_init)
 
 
+def primitive_checkpoint(given: Path | None, out: Path, resume: bool, init_actor: Path | None) -> Path:
+    """The a^p a run learns on: ``--checkpoint`` if given; else a resumed run's own copy
+    (OUT/primitive.pt), an initial actor's primitive.pt, or the committed default. A residual is
+    learned on one a^p, so a resumed or continued run must not silently switch to another."""
+    if given is not None:
+        return given
+    if resume and (out / "primitive.pt").is_file():
+        return out / "primitive.pt"
+    if init_actor is not None and (init_actor.parent / "primitive.pt").is_file():
+        return init_actor.parent / "primitive.pt"
+    return PRIMITIVE_CHECKPOINT
+
+
 def load_primitive(path: Path):
     from graspgf_drake.score.checkpoint import load_score_model
     from graspgf_drake.score.primitive import PrimitivePolicy
@@ -139,8 +154,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--objects", type=int, default=0, help="use only the first N training objects (0: all)")
     ap.add_argument("--out", type=Path, default=Path("out/residual"))
     ap.add_argument("--resume", action="store_true", help="continue from OUT/last.zip (+ last.state.pt)")
-    ap.add_argument("--checkpoint", type=Path, default=PRIMITIVE_CHECKPOINT,
-                    help="GraspGF primitive (score network) checkpoint")
+    ap.add_argument("--checkpoint", type=Path, default=None,
+                    help="GraspGF primitive (score network) checkpoint (default: with --resume OUT/primitive.pt, "
+                         f"the run's own; with --init-actor the primitive.pt beside it; else {PRIMITIVE_CHECKPOINT.name})")
+    ap.add_argument("--init-actor", type=Path, default=None, metavar="POLICY_PT",
+                    help="start from an exported actor (a committed policy.pt, e.g. to continue a run on another "
+                         "machine from a fresh clone): its weights, std and config (mode, network, reward); the "
+                         "critic and the optimizer start afresh (add --critic-warmup to fit the critic first), "
+                         "agent steps count from 0")
     ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
     ap.add_argument("--n-envs", type=int, default=max(1, os.cpu_count() or 1), help="rollout workers")
@@ -221,8 +242,14 @@ def main(argv=None) -> int:
     from graspgf_drake.residual.vec_env import ResidualVecEnv
 
     out = args.out
+    if args.init_actor is not None and args.resume:
+        ap.error("--init-actor starts a new run from an actor; --resume continues OUT's run: give one")
+    if args.init_actor is not None and not args.init_actor.is_file():
+        ap.error(f"--init-actor {args.init_actor}: no such file")
+    args.checkpoint = primitive_checkpoint(args.checkpoint, out, args.resume, args.init_actor)
     out.mkdir(parents=True, exist_ok=True)
     state = None
+    init_actor = None
     if args.resume:
         if not (out / "last.zip").exists():
             ap.error(f"--resume: no checkpoint {out / 'last.zip'}")
@@ -231,6 +258,18 @@ def main(argv=None) -> int:
         run_args = state["args"]
         for k in ("data", "eval_data", "holdout_objects", "objects", "seed", "network"):  # the run's own
             setattr(args, k, type(getattr(args, k))(run_args[k]) if run_args[k] is not None else None)
+    elif args.init_actor is not None:
+        from graspgf_drake.residual.sb3_policy import load_actor
+        try:
+            actor, config, actor_meta = load_actor(args.init_actor)
+        except Exception as e:  # noqa: BLE001 - a wrong or damaged file: one line, not a traceback
+            ap.error(f"--init-actor {args.init_actor}: cannot be read as an exported actor ({type(e).__name__}: {e})")
+        asked = residual_config(args).mode
+        if (args.baseline or args.no_scale or args.no_residual) and asked != config.mode:
+            ap.error(f"--init-actor {args.init_actor} holds a {config.mode!r} policy, not {asked!r}")
+        import hashlib
+        init_actor = {"path": str(args.init_actor), "sha256": hashlib.sha256(args.init_actor.read_bytes()).hexdigest(),
+                      "num_timesteps": int(actor_meta.get("num_timesteps", 0))}
     else:
         config = residual_config(args)
     ds = dsio.load(args.data)
@@ -273,6 +312,11 @@ def main(argv=None) -> int:
                     ent_coef=0.0, vf_coef=2.0, max_grad_norm=1.0, normalize_advantage=True, seed=args.seed,
                     target_kl=args.kl_stop or None,
                     device="cpu", verbose=0, policy_kwargs={"residual_config": config})
+        if init_actor is not None:  # the actor's weights and std; the critic keeps its fresh init
+            from graspgf_drake.residual.sb3_policy import copy_actor
+            copy_actor(actor, model.policy)
+            print(f"--init-actor: the actor of {args.init_actor} ({init_actor['num_timesteps']} agent steps), "
+                  "a fresh critic and optimizer")
     kl = KLAdaptiveLR(target=args.kl_target, hold_until=args.critic_warmup)
     eval_csv = out / "eval.csv"
 
@@ -306,7 +350,9 @@ def main(argv=None) -> int:
         mon.t_env, mon.t_learn, mon.t_other = state.get("t_env", 0.0), state.get("t_learn", 0.0), state.get("t_other", 0.0)
     (out / ("run.json" if state is None else f"run_resume_{it0}.json")).write_text(json.dumps({"config": config.to_dict(), "argv": sys.argv[1:] if argv is None else argv,
                                               "train_objects": train_names, "eval_objects": eval_names,
-                                              "eval_data": str(eval_data) if eval_data else None}, indent=1))
+                                              "eval_data": str(eval_data) if eval_data else None,
+                                              "primitive": str(args.checkpoint) if config.uses_primitive else None,
+                                              "init_actor": init_actor}, indent=1))
     callbacks = [kl, mon] + ([CriticWarmup(args.critic_warmup)] if args.critic_warmup else [])
     if args.learner_threads and args.learner_threads != args.threads:
         callbacks.append(LearnerThreads(args.learner_threads, args.threads))
