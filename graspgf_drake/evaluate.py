@@ -51,7 +51,8 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.evaluation.plan import NOISE_LEVELS, SPLITS, EpisodeKey, Method, RoundSampler, noise_entropy, plan
-from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records
+from graspgf_drake.atomic_file import atomic_write_text
+from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records, move_policy_records
 from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 
 REPO = Path(__file__).resolve().parents[1]
@@ -493,6 +494,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, default=Path("out/eval"), help="results file, CSVs and figures")
     ap.add_argument("--report", type=Path, default=None, help="the Markdown report (default OUT/results.md)")
     ap.add_argument("--report-only", action="store_true", help="rewrite the report from OUT's results, run nothing")
+    ap.add_argument("--replace", nargs="+", default=[], metavar="POLICY",
+                    help="run POLICY's episodes again with a new --checkpoint: its old episodes in OUT (all its "
+                         "variants: :nocoll, noise levels) move to OUT/episodes.replaced.jsonl and its old checkpoint "
+                         "leaves run.json; a POLICY whose checkpoint is unchanged is left as it is")
     ap.add_argument("--training-logs", nargs="*", default=[], metavar="[LABEL=]CSV", help="training curves to plot")
     ap.add_argument("--html", type=Path, default=None, help="write Meshcat replays (a success and a failure per method)")
     ap.add_argument("--no-progress", action="store_true")
@@ -683,6 +688,19 @@ def _main(args, argv) -> int:
                 raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
                                 f"{settings[k]!r}; use another --out or delete {out}")
 
+    for pol in args.replace:  # a retrained checkpoint: its policy's old episodes move aside, then run again
+        if pol not in checkpoints:
+            raise EvalError(f"--replace {pol}: not a policy with a checkpoint among --policies "
+                            f"({', '.join(sorted(checkpoints)) or 'none'})")
+        was = (old or {}).get("checkpoints", {}).get(pol)
+        if was is None or was[1] == sha256(checkpoints[pol]):
+            continue  # nothing to replace, or replaced already (a killed replacement resumes)
+        n = move_policy_records(out / "episodes.jsonl", pol, out / "episodes.replaced.jsonl")
+        old["checkpoints"].pop(pol)
+        atomic_write_text(meta_path, json.dumps(old, indent=1))
+        print(f"--replace {pol}: its {n} episode(s) with {was[0]} (sha256 {was[1][:12]}) moved to "
+              f"{out / 'episodes.replaced.jsonl'}; they run again with {checkpoints[pol]}", file=sys.stderr)
+
     # splits: grasp files (one read each, hashed) and their objects
     from graspgf_drake.objects import ObjectLibrary
 
@@ -789,7 +807,6 @@ def _main(args, argv) -> int:
         meta["invocations"].append({"command": meta["command"], "episodes": done, "wall_s": wall,
                                     "workers": args.workers, "started": t_start,
                                     "machine": f"{os.cpu_count()} cores, load average {load:.1f} at the start"})
-        from graspgf_drake.atomic_file import atomic_write_text
         atomic_write_text(meta_path, json.dumps(meta, indent=1))
         replays = []
         if args.html:

@@ -276,6 +276,39 @@ def test_killed_evaluation_resumes_without_losing_or_repeating(quick_grasps, obj
     assert "episodes in the results file: 8" in text
 
 
+def test_move_policy_records_keeps_everything_else(tmp_path):
+    from graspgf_drake.evaluation.store import move_policy_records
+    path, aside = tmp_path / "episodes.jsonl", tmp_path / "aside.jsonl"
+    lines = [json.dumps({"policy": p, "n": i}) + "\n" for i, p in enumerate(["a", "b", "a", "c"])]
+    path.write_text("".join(lines) + '{"policy": "a", "torn')
+    assert move_policy_records(path, "a", aside) == 2
+    assert path.read_text() == lines[1] + lines[3] + '{"policy": "a", "torn'  # the torn tail is the store's
+    assert aside.read_text() == lines[0] + lines[2]
+    assert move_policy_records(path, "nobody", aside) == 0 and aside.read_text() == lines[0] + lines[2]
+
+
+def test_replace_runs_a_retrained_checkpoint_again(quick_grasps, object_cache, tmp_path, capsys):
+    from graspgf_drake.evaluate import sha256
+    out = tmp_path / "eval"
+    old, new = REPO / "checkpoints" / "graspgf_primitive_508.pt", REPO / "checkpoints" / "graspgf_primitive_1592.pt"
+    common = ["--policies", "primitive", "--splits", "quick", "--grasps", f"quick={quick_grasps}", "--objects", "1",
+              "--seeds", "0", "--rounds", "1", "--workers", "1", "--cache-dir", str(object_cache), "--out", str(out),
+              "--no-progress"]
+    assert _cli(common + ["--checkpoint", str(old)], capsys)[0] == 0
+    first = (out / "episodes.jsonl").read_text()
+    rc, err = _cli(common + ["--checkpoint", str(new)], capsys)
+    assert rc == 1 and "another checkpoint" in err  # without --replace: refused, nothing mixed
+    rc, err = _cli(common + ["--checkpoint", str(new), "--replace", "scripted"], capsys)
+    assert rc == 1 and "--replace scripted: not a policy with a checkpoint" in err
+    rc, err = _cli(common + ["--checkpoint", str(new), "--replace", "primitive"], capsys)
+    assert rc == 0 and "--replace primitive: its 1 episode(s)" in err and "0 done, 1 to run" in err
+    assert (out / "episodes.replaced.jsonl").read_text() == first
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 1
+    assert json.loads((out / "run.json").read_text())["checkpoints"]["primitive"][1] == sha256(new)
+    rc, err = _cli(common + ["--checkpoint", str(new), "--replace", "primitive"], capsys)  # again: nothing to do
+    assert rc == 0 and "1 done, 0 to run" in err and "--replace primitive: its" not in err
+
+
 def test_a_checkpoint_that_does_not_load_is_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")

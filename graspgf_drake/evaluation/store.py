@@ -90,6 +90,35 @@ class ResultStore:
         self.close()
 
 
+def move_policy_records(path: Path | str, policy: str, aside: Path | str) -> int:
+    """Move every record of ``policy`` (all its methods: ``:nocoll``, noise levels) from the results
+    file ``path`` to ``aside`` (appended there first, then ``path`` rewritten atomically without them),
+    so a retrained checkpoint's episodes can replace the old ones and nothing is lost. Returns how many
+    moved. Not for a file another evaluation is appending to."""
+    from graspgf_drake.atomic_file import atomic_write
+    path, aside = Path(path), Path(aside)
+    if not path.is_file():
+        return 0
+    keep, move = [], []
+    for line in path.read_bytes().splitlines(keepends=True):
+        if not line.strip():
+            continue
+        try:
+            r = json.loads(line)
+        except ValueError:
+            keep.append(line)  # a torn tail stays for ResultStore to cut off
+            continue
+        (move if r.get("policy") == policy else keep).append(line)
+    if move:
+        with open(aside, "ab") as f:
+            f.write(b"".join(move))
+            f.flush()
+            os.fsync(f.fileno())
+        with atomic_write(path) as f:
+            f.write(b"".join(keep))
+    return len(move)
+
+
 def load_records(path: Path | str) -> list[dict]:
     """The episode records of a results file (read-only: a torn last line, the tail of a running or
     killed evaluation, is ignored, not cut off). Any other line that is not an episode record is an
