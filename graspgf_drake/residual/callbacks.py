@@ -85,9 +85,10 @@ class CriticWarmup(BaseCallback):
 
 class LearnerThreads(BaseCallback):
     """Torch threads: ``learner`` during PPO's update, ``rollout`` while collecting. During the update
-    the rollout workers wait, so their cores are free for the learner (docs/rollout_speed.md measured
-    ~20 % of the cores idle with a single-threaded learner); during the rollout the main process (a^p
-    for all workers, the policy's forward) shares the cores with the workers and stays narrow."""
+    the rollout workers wait, so their cores could serve the learner; during the rollout the main
+    process (a^p for all workers, the policy's forward) shares the cores with the workers and stays
+    narrow. Only for an otherwise idle machine: with the cores taken by other work, 2 learner threads
+    made the update 8x slower (docs/rollout_speed.md)."""
 
     def __init__(self, learner: int, rollout: int = 1):
         super().__init__()

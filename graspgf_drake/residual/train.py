@@ -208,7 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads of the main process while rollouts run (a^p, the policy's forward)")
     ap.add_argument("--learner-threads", type=int, default=0, metavar="N",
-                    help="torch threads during PPO's update, when the rollout workers wait (0: as --threads)")
+                    help="torch threads during PPO's update, when the rollout workers wait (0: as --threads); only "
+                         "on an otherwise idle machine: with the cores busy, 2 made the update 8x slower")
     ap.add_argument("--no-progress", action="store_true", help="no tqdm bar")
     return ap
 
