@@ -129,8 +129,12 @@ def test_replay_screenshot_is_not_blank(cylinder, tmp_path):
         pytest.skip("no Chromium for a headless screenshot (apt-get install chromium)")
     from PIL import Image
 
-    png = vis.screenshot(_replay(cylinder, tmp_path), tmp_path / "replay.png", size=(480, 360), time_ms=1500)
-    img = np.asarray(Image.open(png).convert("RGB"), dtype=float)
+    html = _replay(cylinder, tmp_path)
+    for time_ms in (1500, 6000):  # wall time: with the cores busy, 1.5 s may not load the scene (a CI failure)
+        png = vis.screenshot(html, tmp_path / "replay.png", size=(480, 360), time_ms=time_ms)
+        img = np.asarray(Image.open(png).convert("RGB"), dtype=float)
+        if ((img.max(-1) - img.min(-1)) > 120).mean() > 0.002:
+            break
     assert img.shape == (360, 480, 3)
     assert img.std() > 15.0  # not one flat colour
     colours = {tuple(c) for c in (img[::4, ::4] // 32).reshape(-1, 3).astype(int)}
