@@ -688,18 +688,10 @@ def _main(args, argv) -> int:
                 raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
                                 f"{settings[k]!r}; use another --out or delete {out}")
 
-    for pol in args.replace:  # a retrained checkpoint: its policy's old episodes move aside, then run again
+    for pol in args.replace:  # checked here; the episodes move only once every other check has passed
         if pol not in checkpoints:
             raise EvalError(f"--replace {pol}: not a policy with a checkpoint among --policies "
                             f"({', '.join(sorted(checkpoints)) or 'none'})")
-        was = (old or {}).get("checkpoints", {}).get(pol)
-        if was is None or was[1] == sha256(checkpoints[pol]):
-            continue  # nothing to replace, or replaced already (a killed replacement resumes)
-        n = move_policy_records(out / "episodes.jsonl", pol, out / "episodes.replaced.jsonl")
-        old["checkpoints"].pop(pol)
-        atomic_write_text(meta_path, json.dumps(old, indent=1))
-        print(f"--replace {pol}: its {n} episode(s) with {was[0]} (sha256 {was[1][:12]}) moved to "
-              f"{out / 'episodes.replaced.jsonl'}; they run again with {checkpoints[pol]}", file=sys.stderr)
 
     # splits: grasp files (one read each, hashed) and their objects
     from graspgf_drake.objects import ObjectLibrary
@@ -767,12 +759,23 @@ def _main(args, argv) -> int:
 
     # the run's fingerprint: resuming with other data, checkpoints or settings would mix results
     ck_meta = {p: (str(path), sha256(path)) for p, path in checkpoints.items()}
+    # --replace: a policy whose checkpoint changed (unchanged: nothing to do, or a killed replacement resumes)
+    replacing = {p: old["checkpoints"][p] for p in args.replace
+                 if old is not None and p in old.get("checkpoints", {}) and old["checkpoints"][p][1] != ck_meta[p][1]}
     if old is not None:
         for what, new_d in (("grasps", grasp_meta), ("checkpoints", ck_meta)):
             for k, (p, d) in new_d.items():
+                if what == "checkpoints" and k in replacing:
+                    continue
                 if k in old.get(what, {}) and old[what][k][1] != d:
                     raise EvalError(f"{out}: its results were made with another {'grasp file' if what == 'grasps' else 'checkpoint'} "
                                     f"for {k} (sha256 {old[what][k][1][:12]}, now {d[:12]}); use another --out or delete {out}")
+    for pol, (was_path, was_sha) in replacing.items():  # every check passed: the old episodes move aside
+        n = move_policy_records(out / "episodes.jsonl", pol, out / "episodes.replaced.jsonl")
+        old["checkpoints"].pop(pol)
+        atomic_write_text(meta_path, json.dumps(old, indent=1))
+        print(f"--replace {pol}: its {n} episode(s) with {was_path} (sha256 {was_sha[:12]}) moved to "
+              f"{out / 'episodes.replaced.jsonl'}; they run again with {checkpoints[pol]}", file=sys.stderr)
     # build (or read) every object once here, so workers do not race on the object cache
     for names in objects.values():
         for n in names:

@@ -300,6 +300,11 @@ def test_replace_runs_a_retrained_checkpoint_again(quick_grasps, object_cache, t
     assert rc == 1 and "another checkpoint" in err  # without --replace: refused, nothing mixed
     rc, err = _cli(common + ["--checkpoint", str(new), "--replace", "scripted"], capsys)
     assert rc == 1 and "--replace scripted: not a policy with a checkpoint" in err
+    other = [a if not a.startswith("quick=") else f"quick={REPO / 'datasets' / 'grasps' / 'seen_unseen.npz'}"
+             for a in common]
+    rc, err = _cli(other + ["--checkpoint", str(new), "--replace", "primitive"], capsys)
+    assert rc == 1 and "another grasp file" in err  # a failed check moves nothing
+    assert (out / "episodes.jsonl").read_text() == first and not (out / "episodes.replaced.jsonl").exists()
     rc, err = _cli(common + ["--checkpoint", str(new), "--replace", "primitive"], capsys)
     assert rc == 0 and "--replace primitive: its 1 episode(s)" in err and "0 done, 1 to run" in err
     assert (out / "episodes.replaced.jsonl").read_text() == first
