@@ -97,16 +97,16 @@ def residual_config(args):
 
 
 def primitive_checkpoint(given: Path | None, out: Path, resume: bool, init_actor: Path | None) -> Path:
-    """The a^p a run learns on: ``--checkpoint`` if given; else a resumed run's own copy
-    (OUT/primitive.pt), an initial actor's primitive.pt, or the committed default. A residual is
-    learned on one a^p, so a resumed or continued run must not silently switch to another."""
+    """The a^p a run learns on: ``--checkpoint`` if given; else, by the rule of
+    :func:`systems.residual_policy.primitive_of`, a resumed run's own copy (OUT/primitive.pt) or an
+    initial actor's primitive.pt, falling back to the committed default. A residual is learned on one
+    a^p, so a resumed or continued run must not silently switch to another."""
+    from systems.residual_policy import primitive_of
     if given is not None:
         return given
-    if resume and (out / "primitive.pt").is_file():
-        return out / "primitive.pt"
-    if init_actor is not None and (init_actor.parent / "primitive.pt").is_file():
-        return init_actor.parent / "primitive.pt"
-    return PRIMITIVE_CHECKPOINT
+    if resume:
+        return primitive_of(out / "last.zip")
+    return primitive_of(init_actor) if init_actor is not None else PRIMITIVE_CHECKPOINT
 
 
 def load_primitive(path: Path):
