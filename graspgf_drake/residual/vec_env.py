@@ -77,6 +77,16 @@ class ResidualVecEnv(VecEnvWrapper):
         g = info.get("goal_joints")
         return None if g is None else np.asarray(g, dtype=float)
 
+    @property
+    def ticks(self) -> np.ndarray:
+        """(n_envs,) the tick each env's next action is for (0 at an episode's first)."""
+        return self._tick.copy()
+
+    @property
+    def primitive_action(self) -> np.ndarray:
+        """(n_envs, 18) a^p for the current observations (zeros for the modes without a^p)."""
+        return self._ap.copy()
+
     # --- VecEnv API ---------------------------------------------------------------------------
     def seed(self, seed: int | None = None):
         """Seed the next reset of the workers and the point subsets: the same seed gives the same
