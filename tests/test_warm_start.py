@@ -84,3 +84,13 @@ def test_warm_start_cli_writes_an_actor_the_policy_loads(object_cache, tmp_path)
     d = torch.load(out, weights_only=False)
     assert d["num_timesteps"] == 0 and d["warm_start"]["samples"] == 250
     assert math.isclose(float(d["actor"]["log_std"].float().exp().mean()), 0.2, rel_tol=1e-3)
+    assert (out.parent / "warm_start_gate.png").stat().st_size > 1000
+
+    # the learned "when" of one or more actors on the teacher's states
+    prof = tmp_path / "profile"
+    with pytest.raises(SystemExit):
+        main(common + ["--out", str(prof), "--profile", str(tmp_path / "missing.pt")])
+    assert main(common + ["--out", str(prof), "--episodes", "2", "--profile", str(out), str(out)]) == 0
+    rows = (prof / "gate.csv").read_text().splitlines()
+    assert len(rows) == 51 and rows[0].startswith("tick,") and len(rows[1].split(",")) == 1 + 2 * 3
+    assert (prof / "gate.png").stat().st_size > 1000

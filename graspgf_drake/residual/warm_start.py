@@ -60,17 +60,20 @@ def teacher_output(ticks: np.ndarray, primitive: np.ndarray, mode: str, horizon:
 
 def collect(env, episodes: int, close_steps: int, noise: float, rng: np.random.Generator, progress: bool = True):
     """Run the teacher (+ noise) for ``episodes`` episodes on ``env`` (a ResidualVecEnv); returns
-    (obs (N, obs_dim) float32, target (N, out_dim) float32, episode id (N,), per-episode success list)."""
+    (obs (N, obs_dim) float32, target (N, out_dim) float32, episode id (N,), tick (N,), per-episode
+    success list)."""
     from tqdm import tqdm
     cfg = env.config
     n_env = env.num_envs
     obs = env.reset()
     ep_id = np.arange(n_env)
     next_id = n_env
-    xs, ys, ids, successes = [], [], [], []
+    xs, ys, ids, ts, successes = [], [], [], [], []
     bar = tqdm(total=episodes, desc="teacher episodes", unit="ep", disable=not progress)
     while len(successes) < episodes:
-        target = teacher_output(env.ticks, env.primitive_action, cfg.mode, cfg.horizon, close_steps)
+        ticks = env.ticks
+        target = teacher_output(ticks, env.primitive_action, cfg.mode, cfg.horizon, close_steps)
+        ts.append(ticks)
         xs.append(obs.copy())
         ys.append(target.astype(np.float32))
         ids.append(ep_id.copy())
@@ -84,15 +87,22 @@ def collect(env, episodes: int, close_steps: int, noise: float, rng: np.random.G
             ep_id[i] = next_id
             next_id += 1
     bar.close()
-    x, y, e = np.concatenate(xs), np.concatenate(ys), np.concatenate(ids)
+    x, y, e, t = np.concatenate(xs), np.concatenate(ys), np.concatenate(ids), np.concatenate(ts)
     keep = e < episodes  # the episodes still running when the count was reached are dropped whole
-    return x[keep], y[keep], e[keep], successes
+    return x[keep], y[keep], e[keep], t[keep], successes
 
 
 def actor_mean(policy, obs):
     """The actor's mean output (B, out_dim) with gradients (sb3_policy's mean_action is inference-only)."""
     f = policy.extract_features(obs, policy.pi_features_extractor)
     return policy.action_net(policy.mlp_extractor.forward_actor(f))
+
+
+def validation_mask(episode: np.ndarray, val_share: float = 0.2) -> np.ndarray:
+    """True for the samples of the last ``val_share`` of the episodes (whole episodes, by id)."""
+    eps = np.unique(episode)
+    n_val = int(round(val_share * len(eps))) if len(eps) > 1 else 0
+    return np.isin(episode, eps[len(eps) - n_val:]) if n_val else np.zeros(len(episode), bool)
 
 
 def fit(policy, x: np.ndarray, y: np.ndarray, episode: np.ndarray, epochs: int = 15, batch: int = 64,
@@ -102,9 +112,7 @@ def fit(policy, x: np.ndarray, y: np.ndarray, episode: np.ndarray, epochs: int =
     final train / validation MSE and the gate agreement (|mean a^s - target| < 0.5, per tick)."""
     import torch
     from tqdm import tqdm
-    eps = np.unique(episode)
-    n_val = int(round(val_share * len(eps))) if len(eps) > 1 else 0
-    val = np.isin(episode, eps[len(eps) - n_val:]) if n_val else np.zeros(len(x), bool)
+    val = validation_mask(episode, val_share)
     xt, yt = torch.as_tensor(x[~val]), torch.as_tensor(y[~val])
     xv, yv = torch.as_tensor(x[val]), torch.as_tensor(y[val])
     params = [p for n, p in policy.named_parameters()
@@ -139,13 +147,53 @@ def fit(policy, x: np.ndarray, y: np.ndarray, episode: np.ndarray, epochs: int =
             "epoch_mse": [round(h, 6) for h in hist], "train_samples": int(len(xt)), "val_samples": int(len(xv))}
 
 
+def gate_profile(policy, x: np.ndarray, ticks: np.ndarray, horizon: int = 50) -> np.ndarray:
+    """(horizon, 3): per tick the 25th, 50th and 75th percentile over the samples of the actor's mean
+    a^s (averaged over the 18 joints): the learned "when" (NaN where a tick has no sample)."""
+    import torch
+    with torch.no_grad():
+        xx = torch.as_tensor(x)
+        m = torch.cat([actor_mean(policy, xx[s:s + 512]) for s in range(0, len(xx), 512)]).numpy()
+    gate = m[:, :18].mean(1)
+    out = np.full((horizon, 3), np.nan)
+    for k in range(horizon):
+        if (ticks == k).any():
+            out[k] = np.percentile(gate[ticks == k], [25, 50, 75])
+    return out
+
+
+def plot_gate(profiles: dict[str, np.ndarray], path: Path, close_steps: int, title: str = "") -> Path:
+    """The median (and interquartile band) of mean a^s per tick for each named actor, the teacher's gate
+    as a step: where a person sees at once when each policy follows a^p."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for name, prof in profiles.items():
+        t = np.arange(len(prof))
+        (line,) = ax.plot(t, prof[:, 1], label=name)
+        ax.fill_between(t, prof[:, 0], prof[:, 2], color=line.get_color(), alpha=0.2)
+    h = len(next(iter(profiles.values())))
+    ax.step(np.arange(h), (np.arange(h) >= h - close_steps).astype(float), "k--", where="post", lw=1,
+            label=f"teacher (a^p over the last {close_steps} ticks)")
+    ax.set_xlabel("tick")
+    ax.set_ylabel("mean a^s over the 18 joints")
+    ax.set_title(title or "the learned 'when'")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m graspgf_drake.residual.warm_start", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=REPO / "datasets" / "grasps" / "train.npz", help="training grasps .npz")
     ap.add_argument("--objects", type=int, default=0, help="use only the first N objects (0: all)")
     ap.add_argument("--out", type=Path, required=True, help="the exported actor (e.g. out/warm/policy.pt); "
-                    "primitive.pt and warm_start.json are written beside it")
+                    "primitive.pt, warm_start.json and warm_start_gate.png are written beside it (with --profile: "
+                    "the folder for gate.png and gate.csv)")
     ap.add_argument("--checkpoint", type=Path, default=PRIMITIVE_CHECKPOINT, help="the GraspGF primitive (score network)")
     ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
@@ -164,7 +212,35 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the fit runs after the rollouts)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--profile", type=Path, nargs="+", default=None, metavar="POLICY_PT",
+                    help="no fit: collect --episodes teacher episodes and write gate.png / gate.csv in the folder "
+                         "OUT: the mean a^s per tick of each given actor on the teacher's states (e.g. the warm "
+                         "start and the PPO run on from it; the env takes the first actor's network)")
     return ap
+
+
+def write_profiles(actors: list[Path], x: np.ndarray, ticks: np.ndarray, folder: Path, close_steps: int) -> int:
+    """gate.csv (tick, then per actor p25 / median / p75 of mean a^s) and gate.png in ``folder``."""
+    from graspgf_drake.residual.sb3_policy import load_actor
+    folder.mkdir(parents=True, exist_ok=True)
+    profiles = {}
+    for path in actors:
+        policy, cfg, meta = load_actor(path)
+        if cfg.mode != "full":
+            raise SystemExit(f"--profile {path}: a {cfg.mode!r} policy; the gate is a^s of the full method")
+        if cfg.obs_dim != x.shape[1]:
+            raise SystemExit(f"--profile {path}: its observation has {cfg.obs_dim} entries, these states {x.shape[1]} "
+                             "(give the same --network)")
+        name = f"{path.parent.name}/{path.name} ({int(meta.get('num_timesteps', 0))} steps)"
+        name = name if name not in profiles else f"{name} #{len(profiles) + 1}"  # one column set per actor given
+        profiles[name] = gate_profile(policy, x, ticks, cfg.horizon)
+    with open(folder / "gate.csv", "w") as f:
+        f.write("tick," + ",".join(f"{n} {q}" for n in profiles for q in ("p25", "median", "p75")) + "\n")
+        for k in range(len(next(iter(profiles.values())))):
+            f.write(f"{k}," + ",".join(f"{v:.4f}" for p in profiles.values() for v in p[k]) + "\n")
+    plot_gate(profiles, folder / "gate.png", close_steps)
+    print(f"gate profiles of {len(profiles)} actor(s) on {len(x)} states -> {folder / 'gate.png'}, gate.csv")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -192,6 +268,12 @@ def main(argv=None) -> int:
     mode = "no_scale" if args.no_scale else "no_residual" if args.no_residual else "full"
     network = dataclasses.replace(NETWORKS[args.network], log_std_init=math.log(args.init_std))
     config = ResidualConfig(mode=mode, network=network)
+    if args.profile:
+        from graspgf_drake.residual.sb3_policy import load_actor
+        missing = [str(p) for p in args.profile if not p.is_file()]
+        if missing:
+            ap.error(f"--profile: no such file {missing}")
+        config = load_actor(args.profile[0])[1]
     if not 0 < args.close_steps <= config.horizon:
         ap.error(f"--close-steps {args.close_steps}: expected 1 .. {config.horizon}")
     ds = dsio.load(args.data)
@@ -204,10 +286,13 @@ def main(argv=None) -> int:
     venv = make_vec_env(str(args.data), names, args.n_envs, args, args.seed, "train", False)
     env = ResidualVecEnv(venv, config, load_primitive(args.checkpoint), seed=args.seed)
     try:
-        x, y, ep, successes = collect(env, args.episodes, args.close_steps, args.noise, rng, not args.no_progress)
+        x, y, ep, ticks, successes = collect(env, args.episodes, args.close_steps, args.noise, rng,
+                                             not args.no_progress)
     finally:
         env.close()
     t_collect = time.time() - t0
+    if args.profile:
+        return write_profiles(args.profile, x, ticks, args.out, args.close_steps)
     torch.manual_seed(args.seed)
     policy = make_policy(config)
     t1 = time.time()
@@ -227,6 +312,11 @@ def main(argv=None) -> int:
                "epochs": args.epochs, "lr": args.lr, "init_std": args.init_std, "network": args.network,
                "seed": args.seed, "collect_s": round(t_collect, 1), "fit_s": round(t_fit, 1), **scores}
     export_actor(policy, config, out, num_timesteps=0, warm_start=summary)
+    val = validation_mask(ep)
+    val = val if val.any() else ~val  # too few episodes to hold some out: the profile of the training ones
+    plot_gate({"warm start (validation episodes)": gate_profile(policy, x[val], ticks[val], config.horizon)},
+              out.parent / "warm_start_gate.png", args.close_steps,
+              title=f"warm start: gate agreement {scores['val_gate_agreement']:.1%} on validation episodes")
     prim = out.parent / "primitive.pt"  # the a^p this actor imitates travels with it (primitive_of)
     if args.checkpoint.resolve() != prim.resolve():
         shutil.copyfile(args.checkpoint, prim)
