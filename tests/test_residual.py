@@ -183,6 +183,25 @@ def test_critic_warmup_freezes_the_actor_then_lets_it_learn():
         torch.testing.assert_close(p, a, rtol=0, atol=0)
 
 
+def test_critic_warmup_freezes_the_encoder_of_a_trained_actor():
+    """A trained actor's output depends on the shared encoder, so its warm-up freezes the encoder too:
+    the actor's mean output is unchanged while the critic learns."""
+    from graspgf_drake.residual.callbacks import CriticWarmup, actor_reads_encoder
+    model = _tiny_ppo()
+    assert not actor_reads_encoder(model.policy)  # at the primitive initialisation: zero action_net weights
+    with torch.no_grad():
+        model.policy.action_net.weight.normal_(0.0, 0.1)  # as after training or a warm start
+    assert actor_reads_encoder(model.policy)
+    obs = torch.as_tensor(np.stack([model.observation_space.sample() for _ in range(8)]))
+    mean0 = model.policy.mean_action(obs).clone()
+    enc0 = [p.detach().clone() for p in model.policy.features_extractor.parameters()]
+    critic0 = model.policy.value_net.weight.detach().clone()
+    model.learn(total_timesteps=40, callback=[CriticWarmup(40, freeze_encoder=True)])
+    assert all(torch.equal(a, p) for a, p in zip(enc0, model.policy.features_extractor.parameters()))
+    torch.testing.assert_close(model.policy.mean_action(obs), mean0, rtol=0, atol=0)
+    assert not torch.equal(model.policy.value_net.weight, critic0)
+
+
 def test_learner_threads_widen_only_the_update():
     from graspgf_drake.residual.callbacks import LearnerThreads
     with pytest.raises(ValueError, match="thread counts"):

@@ -67,20 +67,33 @@ def actor_parameters(policy) -> list:
 class CriticWarmup(BaseCallback):
     """Freeze the actor for the first ``steps`` agent steps, so PPO's first updates fit the critic to
     the starting policy (a^p, when initialised at the primitive) instead of moving the policy on the
-    advantages of an untrained critic. The shared encoder learns from the critic meanwhile; with the
-    primitive initialisation (``action_net`` weights zero) that leaves the actor's output unchanged."""
+    advantages of an untrained critic. The shared encoder learns from the critic meanwhile, unless
+    ``freeze_encoder``: with the primitive initialisation (``action_net`` weights zero) its change
+    leaves the actor's output unchanged; with a trained actor (``--init-actor``, e.g. the warm start
+    at the time-gated primitive) it would move the actor (measured: KL 0.004-0.009 per frozen update),
+    so there the encoder is frozen too (:func:`actor_reads_encoder`)."""
 
-    def __init__(self, steps: int):
+    def __init__(self, steps: int, freeze_encoder: bool = False):
         super().__init__()
         self.steps = int(steps)
+        self.freeze_encoder = bool(freeze_encoder)
 
     def _on_step(self) -> bool:
         return True
 
     def _on_rollout_end(self) -> None:  # before each update: frozen while the rollouts so far are warm-up
         frozen = self.model.num_timesteps <= self.steps
-        for p in actor_parameters(self.model.policy):
+        params = actor_parameters(self.model.policy)
+        if self.freeze_encoder:
+            params += list(self.model.policy.features_extractor.parameters())
+        for p in params:
             p.requires_grad_(not frozen)
+
+
+def actor_reads_encoder(policy) -> bool:
+    """Whether the actor's output depends on the shared encoder (``action_net`` weights not all zero, as
+    after training or a warm start; at the primitive initialisation they are zero)."""
+    return bool(policy.action_net.weight.detach().abs().max() > 0)
 
 
 class LearnerThreads(BaseCallback):

@@ -235,7 +235,7 @@ def main(argv=None) -> int:
 
     from graspgf_drake.grasps import dataset as dsio
     from graspgf_drake.residual.callbacks import (ConstantLR, CriticWarmup, KLAdaptiveLR, LearnerThreads,
-                                                  TrainingMonitor, set_rng_state)
+                                                  TrainingMonitor, actor_reads_encoder, set_rng_state)
     from graspgf_drake.residual.config import ResidualConfig
     from graspgf_drake.evaluation.stats import wilson_interval
     from graspgf_drake.residual.plots import plot_curves
@@ -354,7 +354,8 @@ def main(argv=None) -> int:
                                               "eval_data": str(eval_data) if eval_data else None,
                                               "primitive": str(args.checkpoint) if config.uses_primitive else None,
                                               "init_actor": init_actor}, indent=1))
-    callbacks = [kl, mon] + ([CriticWarmup(args.critic_warmup)] if args.critic_warmup else [])
+    callbacks = [kl, mon] + ([CriticWarmup(args.critic_warmup, freeze_encoder=actor_reads_encoder(model.policy))]
+                             if args.critic_warmup else [])
     if args.learner_threads and args.learner_threads != args.threads:
         callbacks.append(LearnerThreads(args.learner_threads, args.threads))
     if args.max_minutes:
