@@ -150,7 +150,7 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     out = tmp_path / "run"
     common = ["--data", str(data), "--out", str(out), "--cache-dir", str(object_cache), "--n-envs", "1",
               "--vec", "dummy", "--network", "tiny", "--eval-every", "0", "--no-progress", "--holdout-objects", "0"]
-    assert main(common + ["--total-steps", "50"]) == 0
+    assert main(common + ["--total-steps", "50", "--eval-data", str(data)]) == 0  # not repeated on resume
     assert (out / "last.zip").exists() and (out / "last.state.pt").exists() and (out / "success.png").exists()
     # a killed segment: it logged iteration 2 after the checkpoint of iteration 1, then died
     with open(out / "progress.csv", newline="") as f:
@@ -161,6 +161,8 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     assert main(common + ["--total-steps", "100", "--resume"]) == 0
     rows = list(csv.DictReader(open(out / "progress.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
+    import json
+    assert json.loads((out / "run_resume_1.json").read_text())["eval_data"] == str(data)  # the run's own
     assert rows[0] == dict(zip(header, first))  # the kept row untouched, the killed one set aside:
     assert list(csv.reader(open(out / "progress.discarded_after_1.csv"))) == [header, killed]
     pol = ResidualPolicy.from_checkpoint(out / "policy.pt")
@@ -173,7 +175,6 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
 
     # continued from the exported actor alone (a fresh clone has policy.pt, not last.zip): the actor's
     # own weights and std carry over; with the critic warming up the whole run, they stay as they were
-    import json
 
     import torch
     out2 = tmp_path / "continued"

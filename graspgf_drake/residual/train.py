@@ -4,6 +4,8 @@
     python -m graspgf_drake.residual.train --out out/residual --resume          # after a kill
     python -m graspgf_drake.residual.train --init-actor checkpoints/residual/ppo_goal.pt --out out/more
                  # on from a committed actor on a fresh clone (no last.zip there): a new critic and optimizer
+    python -m graspgf_drake.residual.train --init-actor checkpoints/residual_warm/policy.pt --critic-warmup 10000 \
+                 --lr 3e-5 --out out/warm    # from the warm start at the time-gated primitive (residual.warm_start)
     python -m graspgf_drake.residual.train --baseline ppo --out out/ppo         # PPO from scratch
     python -m graspgf_drake.residual.train --no-scale --out out/no_scale        # ablation w/o a^s
 
@@ -257,8 +259,9 @@ def main(argv=None) -> int:
         state = torch.load(out / "last.state.pt", weights_only=False)
         config = ResidualConfig.from_dict(state["config"])
         run_args = state["args"]
-        for k in ("data", "eval_data", "holdout_objects", "objects", "seed", "network"):  # the run's own
-            setattr(args, k, type(getattr(args, k))(run_args[k]) if run_args[k] is not None else None)
+        own = {"data": Path, "eval_data": Path, "holdout_objects": int, "objects": int, "seed": int, "network": str}
+        for k, kind in own.items():  # the run's own, whether or not this command line repeats them
+            setattr(args, k, kind(run_args[k]) if run_args[k] is not None else None)
     elif args.init_actor is not None:
         from graspgf_drake.residual.sb3_policy import load_actor
         try:
