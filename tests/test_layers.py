@@ -15,7 +15,7 @@ ENTRY_POINTS = {
     "graspgf_drake.objects.__main__", "graspgf_drake.trajectories.__main__",
     "graspgf_drake.grasps.synthesize", "graspgf_drake.grasps.reverify", "graspgf_drake.grasps.manifest", "graspgf_drake.score.train", "graspgf_drake.score.export",
     "graspgf_drake.score.evaluate_generative", "graspgf_drake.task.evaluate", "graspgf_drake.evaluate",
-    "graspgf_drake.residual.train",
+    "graspgf_drake.residual.train", "graspgf_drake.residual.warm_start",
     "systems.simulate", "systems.deploy", "systems.hardware_sim",
 }
 
