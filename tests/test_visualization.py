@@ -133,15 +133,18 @@ def test_replay_screenshot_is_not_blank(cylinder, tmp_path):
     for time_ms in (1500, 6000):  # wall time: with the cores busy, 1.5 s may not load the scene (a CI failure)
         png = vis.screenshot(html, tmp_path / "replay.png", size=(480, 360), time_ms=time_ms)
         img = np.asarray(Image.open(png).convert("RGB"), dtype=float)
-        if ((img.max(-1) - img.min(-1)) > 120).mean() > 0.002:
+        if _hand_colours_on_screen(img):
             break
     assert img.shape == (360, 480, 3)
     assert img.std() > 15.0  # not one flat colour
     colours = {tuple(c) for c in (img[::4, ::4] // 32).reshape(-1, 3).astype(int)}
     assert len(colours) >= 8, len(colours)
-    # The hand's colours are on screen: some strongly saturated pixels (the fingers), not just grey and beige.
-    sat = img.max(-1) - img.min(-1)
-    assert (sat > 120).mean() > 0.002
+    assert _hand_colours_on_screen(img)
+
+
+def _hand_colours_on_screen(img: np.ndarray) -> bool:
+    """Some strongly saturated pixels (the fingers' colours), not just grey and beige."""
+    return bool(((img.max(-1) - img.min(-1)) > 120).mean() > 0.002)
 
 
 def test_screenshot_names_a_missing_replay(tmp_path):

@@ -83,17 +83,21 @@ class ResidualActorCriticPolicy(ActorCriticPolicy):
                     bias[:N_ACT] = 1.0  # a^s = 1
                 self.action_net.bias.copy_(bias)
 
+    def actor_output(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic network output (B, out_dim), with gradients (e.g. for behaviour cloning)."""
+        f = self.extract_features(obs, self.pi_features_extractor)
+        return self.action_net(self.mlp_extractor.forward_actor(f))
+
     @torch.inference_mode()
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic network output (B, out_dim), without SB3's numpy round trip."""
-        f = self.extract_features(obs, self.pi_features_extractor)
-        return self.action_net(self.mlp_extractor.forward_actor(f))
+        return self.actor_output(obs)
 
 
 ACTOR_FORMAT = "graspgf_residual_actor_v1"
 
 
-def _is_actor_key(k: str) -> bool:
+def is_actor_key(k: str) -> bool:
     return not (k.startswith("mlp_extractor.critic") or k.startswith("value_net") or k.startswith("vf_features"))
 
 
@@ -102,7 +106,7 @@ def export_actor(policy: ResidualActorCriticPolicy, config: ResidualConfig, path
     import os
     from pathlib import Path
     path = Path(path)
-    sd = {k: v.detach().cpu().half() for k, v in policy.state_dict().items() if _is_actor_key(k)}
+    sd = {k: v.detach().cpu().half() for k, v in policy.state_dict().items() if is_actor_key(k)}
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"format": ACTOR_FORMAT, "config": config.to_dict(), "actor": sd, **meta}, tmp)
     os.replace(tmp, path)
@@ -111,7 +115,7 @@ def export_actor(policy: ResidualActorCriticPolicy, config: ResidualConfig, path
 def copy_actor(src: ResidualActorCriticPolicy, dst: ResidualActorCriticPolicy) -> None:
     """Copy the actor's weights (encoder, actor branch, action_net, log_std) of ``src`` into ``dst``;
     ``dst``'s critic stays as it is."""
-    dst.load_state_dict({k: v for k, v in src.state_dict().items() if _is_actor_key(k)}, strict=False)
+    dst.load_state_dict({k: v for k, v in src.state_dict().items() if is_actor_key(k)}, strict=False)
 
 
 def load_actor(path, device: str = "cpu") -> tuple[ResidualActorCriticPolicy, ResidualConfig, dict]:
@@ -122,7 +126,7 @@ def load_actor(path, device: str = "cpu") -> tuple[ResidualActorCriticPolicy, Re
     cfg = ResidualConfig.from_dict(d["config"])
     policy = make_policy(cfg)
     missing = policy.load_state_dict({k: v.float() for k, v in d["actor"].items()}, strict=False).missing_keys
-    bad = [k for k in missing if _is_actor_key(k)]
+    bad = [k for k in missing if is_actor_key(k)]
     if bad:
         raise ValueError(f"{path}: actor weights missing {bad[:5]}")
     return policy.eval(), cfg, {k: v for k, v in d.items() if k not in ("actor", "config")}

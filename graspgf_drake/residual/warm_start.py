@@ -92,10 +92,11 @@ def collect(env, episodes: int, close_steps: int, noise: float, rng: np.random.G
     return x[keep], y[keep], e[keep], t[keep], successes
 
 
-def actor_mean(policy, obs):
-    """The actor's mean output (B, out_dim) with gradients (sb3_policy's mean_action is inference-only)."""
-    f = policy.extract_features(obs, policy.pi_features_extractor)
-    return policy.action_net(policy.mlp_extractor.forward_actor(f))
+def mean_outputs(policy, x) -> "torch.Tensor":
+    """The actor's mean output (N, out_dim) for the states ``x`` (array or tensor), in chunks, no gradients."""
+    import torch
+    xx = torch.as_tensor(x)
+    return torch.cat([policy.mean_action(xx[s:s + 512]) for s in range(0, len(xx), 512)])
 
 
 def validation_mask(episode: np.ndarray, val_share: float = 0.2) -> np.ndarray:
@@ -115,8 +116,8 @@ def fit(policy, x: np.ndarray, y: np.ndarray, episode: np.ndarray, epochs: int =
     val = validation_mask(episode, val_share)
     xt, yt = torch.as_tensor(x[~val]), torch.as_tensor(y[~val])
     xv, yv = torch.as_tensor(x[val]), torch.as_tensor(y[val])
-    params = [p for n, p in policy.named_parameters()
-              if not (n.startswith("mlp_extractor.critic") or n.startswith("value_net") or n == "log_std")]
+    from graspgf_drake.residual.sb3_policy import is_actor_key
+    params = [p for n, p in policy.named_parameters() if is_actor_key(n) and n != "log_std"]  # export's rule
     opt = torch.optim.Adam(params, lr=lr)
     g = torch.Generator().manual_seed(seed)
     policy.train()
@@ -126,7 +127,7 @@ def fit(policy, x: np.ndarray, y: np.ndarray, episode: np.ndarray, epochs: int =
         tot = 0.0
         for s in range(0, len(xt), batch):
             b = perm[s:s + batch]
-            loss = torch.nn.functional.mse_loss(actor_mean(policy, xt[b]), yt[b])
+            loss = torch.nn.functional.mse_loss(policy.actor_output(xt[b]), yt[b])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -137,8 +138,7 @@ def fit(policy, x: np.ndarray, y: np.ndarray, episode: np.ndarray, epochs: int =
     def scores(xx, yy):
         if not len(xx):
             return float("nan"), float("nan")
-        with torch.no_grad():
-            m = torch.cat([actor_mean(policy, xx[s:s + 512]) for s in range(0, len(xx), 512)])
+        m = mean_outputs(policy, xx)
         mse = float(torch.nn.functional.mse_loss(m, yy))
         agree = float(((m[:, :18].mean(1) - yy[:, :18].mean(1)).abs() < 0.5).float().mean())
         return mse, agree
@@ -150,11 +150,7 @@ def fit(policy, x: np.ndarray, y: np.ndarray, episode: np.ndarray, epochs: int =
 def gate_profile(policy, x: np.ndarray, ticks: np.ndarray, horizon: int = 50) -> np.ndarray:
     """(horizon, 3): per tick the 25th, 50th and 75th percentile over the samples of the actor's mean
     a^s (averaged over the 18 joints): the learned "when" (NaN where a tick has no sample)."""
-    import torch
-    with torch.no_grad():
-        xx = torch.as_tensor(x)
-        m = torch.cat([actor_mean(policy, xx[s:s + 512]) for s in range(0, len(xx), 512)]).numpy()
-    gate = m[:, :18].mean(1)
+    gate = mean_outputs(policy, x).numpy()[:, :18].mean(1)
     out = np.full((horizon, 3), np.nan)
     for k in range(horizon):
         if (ticks == k).any():
