@@ -3,10 +3,9 @@
 ``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
 ``primitive``: a^p every tick (the paper's "w/o RL"); ``primitive_timed``: a^p over the last
 ``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
-residual policy on a^p (GraspGF's full method, ``residual_checkpoint``, default
-checkpoints/residual/policy.pt); ``ppo`` / ``ppo_goal``: the learned baselines and ``no_scale`` /
-``no_residual``: the ablations w/o a^s and w/o a^r (checkpoints/residual/<name>.pt unless
-``residual_checkpoint`` is given). A learned checkpoint holds its mode (ResidualConfig.mode); loading
+residual policy on a^p (GraspGF's full method); ``ppo`` / ``ppo_goal``: the learned baselines and
+``no_scale`` / ``no_residual``: the ablations w/o a^s and w/o a^r. Each learned one runs
+``residual_checkpoint`` if given, else its committed file (``model_paths.LEARNED_CHECKPOINTS``). A learned checkpoint holds its mode (ResidualConfig.mode); loading
 it under another policy's name is refused, so a table row always says what it ran.
 """
 
@@ -27,10 +26,10 @@ def learned_mode(kind: str) -> str:
 
 
 def learned_checkpoint(kind: str) -> Path:
-    """The default checkpoint of a learned policy: checkpoints/residual/policy.pt for ``residual``,
-    checkpoints/residual/<kind>.pt for the baselines."""
-    from systems.residual_policy import DEFAULT_RESIDUAL
-    return DEFAULT_RESIDUAL if kind == "residual" else DEFAULT_RESIDUAL.with_name(f"{kind}.pt")
+    """The committed checkpoint a learned policy runs by default
+    (:data:`graspgf_drake.model_paths.LEARNED_CHECKPOINTS`)."""
+    from graspgf_drake.model_paths import LEARNED_CHECKPOINTS
+    return LEARNED_CHECKPOINTS[kind]
 
 
 def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None,

@@ -21,13 +21,12 @@ import torch
 from graspgf_drake import hand_description as hd
 from graspgf_drake.residual.composition import compose_action
 from graspgf_drake.residual.config import ResidualConfig
-from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
+from graspgf_drake.model_paths import LEARNED_CHECKPOINTS, PRIMITIVE_CHECKPOINT
 from graspgf_drake.residual.observation import build_obs, draw_subset
 from graspgf_drake.residual.sb3_policy import load_actor, make_policy, traced_actor
 from graspgf_drake.task.observation import Observation
 
-REPO = Path(__file__).resolve().parents[1]
-DEFAULT_RESIDUAL = REPO / "checkpoints" / "residual" / "policy.pt"
+DEFAULT_RESIDUAL = LEARNED_CHECKPOINTS["residual"]  # the full method docs/results.md reports
 DEFAULT_PRIMITIVE = PRIMITIVE_CHECKPOINT
 
 

@@ -12,13 +12,13 @@ score network alone, a^p as the action every tick, from ``--checkpoint``: the pa
 ``primitive_timed`` (a^p over the last 25 ticks only: GraspGF's "how" with a fixed "when"),
 ``scripted`` (straight-line close to the grasp's joints over the last 25 ticks: a privileged
 baseline), ``residual`` / ``ppo`` / ``ppo_goal`` / ``no_scale`` / ``no_residual`` (policies trained
-by ``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default
-checkpoints/residual/<name>.pt, each on the primitive it was trained on; ``residual`` is GraspGF's
-full method), ``auto`` (the default: ``scripted``). ``auto`` will pick the residual policy once a
-trained one beats the privileged closer; today none does (docs/results.md and docs/results_log.md; in the RL configuration, 80 episodes per split:
-residual after 100k PPO steps 41-43 %, primitive_timed 38-44 %, scripted 78-84 %; on the demo
-object the residual lifted it in 0 of 3 seeds in this accurate configuration, 1 of 3 in the RL one),
-so the demo shows the simulated grasp and lift with the scripted closer and names it.
+by ``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default the committed
+one named in ``graspgf_drake.model_paths.LEARNED_CHECKPOINTS``, each on the primitive it was trained
+on; ``residual`` is GraspGF's full method), ``auto`` (the default: ``scripted``). ``auto`` will pick the residual policy once a
+trained one beats the privileged closer; today none does (docs/results.md, the accurate configuration,
+80 episodes per split: residual 35.0 / 25.0 %, primitive_timed 31.2 / 31.2 %, scripted 75.0 / 67.5 %;
+on the demo object the residual lifted it in 0 of seeds 0-2), so the demo shows the simulated grasp and
+lift with the scripted closer and names it.
 """
 
 from __future__ import annotations
@@ -69,7 +69,8 @@ def main(argv=None) -> int:
                     default="auto", help="residual / ppo / ppo_goal / no_scale / no_residual: a policy trained by "
                     "graspgf_drake.residual.train")
     ap.add_argument("--residual-checkpoint", type=Path, default=None,
-                    help="trained policy for a learned --policy (default checkpoints/residual/<name>.pt)")
+                    help="trained policy for a learned --policy (default: its committed one, "
+                         "graspgf_drake.model_paths.LEARNED_CHECKPOINTS)")
     ap.add_argument("--checkpoint", type=Path, default=None,
                     help="GraspGF primitive checkpoint (default: checkpoints/graspgf_primitive_1592.pt; a learned "
                          "policy: the primitive.pt it was trained on, beside its checkpoint)")

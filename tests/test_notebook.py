@@ -69,7 +69,9 @@ def test_episode_notebook(small_env, quick_grasps, tmp_path):
     assert "primitive_timed: success" in text and "live Meshcat: http://localhost" in text
     html = REPO / "out" / "notebook" / "episode_primitive_timed.html"
     assert html.stat().st_size > 10_000
-    assert "residual: success" in text or "skipped:" in text
+    # the full policy runs too: the committed residual on the primitive it was trained on
+    assert "residual: success" in text
+    assert (REPO / "out" / "notebook" / "episode_residual.html").stat().st_size > 10_000
 
 
 def test_results_notebook(small_env, quick_grasps, tmp_path):

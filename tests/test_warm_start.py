@@ -51,7 +51,7 @@ def test_fit_learns_a_gate_from_the_observation():
 
 
 @pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no primitive checkpoint")
-def test_warm_start_cli_writes_an_actor_the_policy_loads(object_cache, tmp_path):
+def test_warm_start_cli_writes_an_actor_the_policy_loads(object_cache, tmp_path, monkeypatch):
     """End to end on one object (dummy VecEnv, tiny network): teacher rollouts, the fit, an exported
     actor with its primitive beside it that ResidualPolicy loads, the summary with the settings."""
     from graspgf_drake.grasps import dataset as dsio
@@ -94,3 +94,10 @@ def test_warm_start_cli_writes_an_actor_the_policy_loads(object_cache, tmp_path)
     rows = (prof / "gate.csv").read_text().splitlines()
     assert len(rows) == 51 and rows[0].startswith("tick,") and len(rows[1].split(",")) == 1 + 2 * 3
     assert (prof / "gate.png").stat().st_size > 1000
+    # an actor without a^s has no gate: refused, before a single state is collected
+    ablation = tmp_path / "no_scale" / "policy.pt"
+    assert main(common + ["--out", str(ablation), "--episodes", "2", "--epochs", "1", "--no-scale"]) == 0
+    import graspgf_drake.residual.warm_start as warm_start
+    monkeypatch.setattr(warm_start, "collect", lambda *a, **k: pytest.fail("states collected for a refused actor"))
+    with pytest.raises(SystemExit, match="no_scale"):
+        main(common + ["--out", str(prof), "--episodes", "2", "--profile", str(out), str(ablation)])

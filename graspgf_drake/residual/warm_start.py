@@ -215,21 +215,32 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def write_profiles(actors: list[Path], x: np.ndarray, ticks: np.ndarray, folder: Path, close_steps: int) -> int:
-    """gate.csv (tick, then per actor p25 / median / p75 of mean a^s) and gate.png in ``folder``."""
+def load_profiled_actors(paths: list[Path]) -> list[tuple[str, object, object]]:
+    """(name, policy, config) of each ``--profile`` actor, checked before the states are collected: each a
+    full-method policy (the gate is its a^s), all reading the same observation."""
     from graspgf_drake.residual.sb3_policy import load_actor
-    folder.mkdir(parents=True, exist_ok=True)
-    profiles = {}
-    for path in actors:
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise SystemExit(f"--profile: no such file {missing}")
+    actors = []
+    for path in paths:
         policy, cfg, meta = load_actor(path)
         if cfg.mode != "full":
             raise SystemExit(f"--profile {path}: a {cfg.mode!r} policy; the gate is a^s of the full method")
-        if cfg.obs_dim != x.shape[1]:
-            raise SystemExit(f"--profile {path}: its observation has {cfg.obs_dim} entries, these states {x.shape[1]} "
-                             "(give the same --network)")
+        if actors and cfg.obs_dim != actors[0][2].obs_dim:
+            raise SystemExit(f"--profile {path}: its observation has {cfg.obs_dim} entries, {paths[0]}'s "
+                             f"{actors[0][2].obs_dim}: profile actors of one network together")
         name = f"{path.parent.name}/{path.name} ({int(meta.get('num_timesteps', 0))} steps)"
-        name = name if name not in profiles else f"{name} #{len(profiles) + 1}"  # one column set per actor given
-        profiles[name] = gate_profile(policy, x, ticks, cfg.horizon)
+        name = name if name not in [a[0] for a in actors] else f"{name} #{len(actors) + 1}"  # one column set each
+        actors.append((name, policy, cfg))
+    return actors
+
+
+def write_profiles(actors: list[tuple[str, object, object]], x: np.ndarray, ticks: np.ndarray, folder: Path,
+                   close_steps: int) -> int:
+    """gate.csv (tick, then per actor p25 / median / p75 of mean a^s) and gate.png in ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    profiles = {name: gate_profile(policy, x, ticks, cfg.horizon) for name, policy, cfg in actors}
     with open(folder / "gate.csv", "w") as f:
         f.write("tick," + ",".join(f"{n} {q}" for n in profiles for q in ("p25", "median", "p75")) + "\n")
         for k in range(len(next(iter(profiles.values())))):
@@ -264,12 +275,9 @@ def main(argv=None) -> int:
     mode = "no_scale" if args.no_scale else "no_residual" if args.no_residual else "full"
     network = dataclasses.replace(NETWORKS[args.network], log_std_init=math.log(args.init_std))
     config = ResidualConfig(mode=mode, network=network)
-    if args.profile:
-        from graspgf_drake.residual.sb3_policy import load_actor
-        missing = [str(p) for p in args.profile if not p.is_file()]
-        if missing:
-            ap.error(f"--profile: no such file {missing}")
-        config = load_actor(args.profile[0])[1]
+    profiled = load_profiled_actors(args.profile) if args.profile else None
+    if profiled:
+        config = profiled[0][2]  # the states are collected with the observation the actors read
     if not 0 < args.close_steps <= config.horizon:
         ap.error(f"--close-steps {args.close_steps}: expected 1 .. {config.horizon}")
     ds = dsio.load(args.data)
@@ -288,7 +296,7 @@ def main(argv=None) -> int:
         env.close()
     t_collect = time.time() - t0
     if args.profile:
-        return write_profiles(args.profile, x, ticks, args.out, args.close_steps)
+        return write_profiles(profiled, x, ticks, args.out, args.close_steps)
     torch.manual_seed(args.seed)
     policy = make_policy(config)
     t1 = time.time()
