@@ -17,7 +17,7 @@ import pytest
 from graspgf_drake.evaluation import paper
 from graspgf_drake.evaluation.noise import WristNoise
 from graspgf_drake.evaluation.plan import EpisodeKey, Method, plan
-from graspgf_drake.evaluation.stats import cells, intent_shares, wilson_interval
+from graspgf_drake.evaluation.stats import cells, failure_modes, intent_shares, wilson_interval
 from graspgf_drake.evaluation.store import ResultStore, load_records
 from graspgf_drake.task import metrics
 from graspgf_drake.task.config import LiftTest
@@ -172,6 +172,21 @@ def test_cells_and_intent_on_known_records():
     assert i["grasped"] == pytest.approx([0.25, 0, 0.5, 0, 0.25])  # seed 0: 1/5, 5/5; seed 1: 3/5 only
 
 
+def test_failure_modes_on_known_records():
+    recs = [_rec(success=True, t=5.0, lift_height=1.0),                 # a success is no failure
+            _rec(success=False, t=3.0, lift_height=0.5),                # pushed 3 cm first: knocked
+            _rec(success=False, t=0.5, lift_height=0.02),               # never held
+            _rec(success=False, t=0.5, lift_height=0.09),               # just under 10 cm: never held
+            _rec(success=False, t=1.9, lift_height=0.6),                # rose, then left the hand
+            _rec(success=False, t=0.0, lift_height=0.0, error="boom"),  # errored: neither
+            _rec(success=False, t=0.5),                                 # no lift height recorded: neither
+            _rec("primitive", success=False, t=2.5, lift_height=0.0)]
+    f = failure_modes(recs)
+    assert f[("scripted", "train")] == {"failures": 4, "episodes": 5, "knocked": 1, "never_rose": 2, "dropped": 1}
+    assert f[("primitive", "train")] == {"failures": 1, "episodes": 1, "knocked": 1, "never_rose": 0, "dropped": 0}
+    assert failure_modes(recs, success_height=0.05)[("scripted", "train")]["never_rose"] == 1
+
+
 # --- the report writer on a tiny run ---------------------------------------------------------------
 def test_report_writer_tables_csv_and_figures(tmp_path):
     from graspgf_drake.evaluation.report import write_report
@@ -188,7 +203,7 @@ def test_report_writer_tables_csv_and_figures(tmp_path):
     md = write_report(recs, tmp_path / "out", tmp_path / "docs" / "results.md", header=["header line"],
                       training_logs={"residual": log})
     text = md.read_text()
-    for section in ("## Success and Posture", "## Stability", "## Intent", "## Action modules",
+    for section in ("## Success and Posture", "## Stability", "## Intent", "## Failures", "## Action modules",
                     "## Observation noise", "## Training curves", "header line"):
         assert section in text
     # the paper's numbers beside ours, from the paper's tables

@@ -17,7 +17,7 @@ import numpy as np
 
 from graspgf_drake.evaluation import paper
 from graspgf_drake.evaluation.plan import SPLITS, Method
-from graspgf_drake.evaluation.stats import Cell, cells, intent_shares
+from graspgf_drake.evaluation.stats import FAILURE_MODES, KNOCKED_CM, Cell, cells, failure_modes, intent_shares
 
 SPLIT_TITLE = {"train": "Training instances", "seen_unseen": "Seen category, unseen instances",
                "unseen_category": "Unseen category instances"}
@@ -281,6 +281,19 @@ def write_report(records: list[dict], out: Path, markdown: Path | None = None, h
                       + ["paper's 1/5 ... 5/5"], rows), ""]
     if "intent" in figs:
         md += [f"![intent]({rel(figs['intent'])})", ""]
+    rows = []
+    for (m, s), f in failure_modes(records).items():
+        if Method.parse(m).noise or not f["episodes"]:
+            continue
+        share = lambda k: _pct(f[k] / f["failures"]) if f["failures"] else "-"  # noqa: E731
+        rows.append([m, s, f["episodes"], f"{f['failures']} ({_pct(f['failures'] / f['episodes'])} %)"]
+                    + [share(k) for k in FAILURE_MODES])
+    md += ["## Failures", "",
+           "How the failed episodes failed (ours; the paper has no such table), one mode each, as shares (%) of the "
+           f"failures: *knocked*: the object moved more than {KNOCKED_CM:g} cm during the grasping phase (pushed "
+           "before the lift); *never rose*: otherwise, it rose less than the success height (the hand never held "
+           "it); *dropped*: it rose that far but left the hand.", "",
+           _table(["method", "split", "episodes", "failures", "knocked", "never rose", "dropped"], rows), ""]
     rows = []
     for row_name, label, ref in paper.ACTION_MODULES:
         found = [(s, cs[(label, s)]) for s in splits if (label, s) in cs]

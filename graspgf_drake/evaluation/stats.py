@@ -110,3 +110,33 @@ def intent_shares(records: list[dict], rounds: int | None = None) -> dict[tuple[
             out[key] = {"rounds": R, "all": np.nanmean(all_, axis=0).tolist(),
                         "grasped": np.nanmean(grasped, axis=0).tolist() if not np.all(np.isnan(grasped)) else [float("nan")] * R}
     return out
+
+
+#: an object that moved more than this over the grasping phase was pushed before the lift began
+KNOCKED_CM = 2.0
+FAILURE_MODES = ("knocked", "never_rose", "dropped")
+
+
+def failure_modes(records: list[dict], success_height: float = 0.10) -> dict[tuple[str, str], dict]:
+    """(method, split) -> how its failed episodes failed, one mode each, in this order: ``knocked``
+    (the object moved > KNOCKED_CM during the grasping phase: the hand pushed it before the lift),
+    ``never_rose`` (not knocked; it rose less than ``success_height``, the task's rule: the hand never
+    held it), ``dropped`` (it rose that far, but the distance to the wrist grew too much: it slipped out).
+    Returns ``{"failures": n, "episodes": N, mode: count, ...}``; errored episodes, and records without a
+    lift height (older files), count as neither."""
+    out: dict[tuple[str, str], dict] = {}
+    for r in records:
+        if r.get("error") or not math.isfinite(_num(r.get("lift_height"))):
+            continue
+        c = out.setdefault((r["method"], r["split"]), {"failures": 0, "episodes": 0, **dict.fromkeys(FAILURE_MODES, 0)})
+        c["episodes"] += 1
+        if bool(r["success"]):
+            continue
+        c["failures"] += 1
+        if _num(r.get("translation_cm")) > KNOCKED_CM:
+            c["knocked"] += 1
+        elif _num(r.get("lift_height")) < success_height:
+            c["never_rose"] += 1
+        else:
+            c["dropped"] += 1
+    return dict(sorted(out.items()))
