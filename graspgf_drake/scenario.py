@@ -35,6 +35,10 @@ class Scenario:
     time_step: float = 1.0 / 960.0
     contact_model: str = "point"
     discrete_contact_approximation: str = "sap"
+    # SAP's near-rigid threshold (Drake's MultibodyPlantConfig.sap_near_rigid_threshold, in (0, 1]):
+    # contacts stiffer than the time step resolves are regularised to a time scale of about
+    # threshold x time_step, so a larger step makes them softer; a smaller threshold keeps them stiffer.
+    sap_near_rigid_threshold: float = 1.0
     # The policy (and the wrist trajectory's ticks) run at this period: the released code takes
     # 3 physics steps of 1/120 s per action plus one when it refreshes the observation.
     policy_dt: float = 1.0 / 30.0
@@ -89,6 +93,9 @@ class Scenario:
         if self.discrete_contact_approximation != "sap":
             raise ScenarioError("scenario field 'discrete_contact_approximation' must be 'sap': the coupler "
                                 "constraints of the under-actuated joints need SAP")
+        if not 0 < self.sap_near_rigid_threshold <= 1:
+            raise ScenarioError(f"scenario field 'sap_near_rigid_threshold' is {self.sap_near_rigid_threshold}; "
+                                "expected (0, 1]")
         if not 0 < self.time_step <= 0.01:
             raise ScenarioError(f"scenario field 'time_step' is {self.time_step}; expected (0, 0.01] s")
         ratio = self.policy_dt / self.time_step

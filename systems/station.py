@@ -369,7 +369,8 @@ def build_station(scenario: Scenario, obj=None, meshcat: Meshcat | None = None) 
     b = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=scenario.time_step, contact_model=scenario.contact_model,
-                             discrete_contact_approximation=scenario.discrete_contact_approximation), b)
+                             discrete_contact_approximation=scenario.discrete_contact_approximation,
+                             sap_near_rigid_threshold=scenario.sap_near_rigid_threshold), b)
     plant.set_name("plant")
     parser = Parser(plant)
     parser.AddModels(str(TABLE_SDF))  # static: welded to the world at the origin, top at z = 0

@@ -133,6 +133,11 @@ def test_scenario_yaml_and_errors(tmp_path):
         load_scenario(tmp_path / "missing.yaml")
     with pytest.raises(ScenarioError, match="policy_dt"):
         load_scenario(None, policy_dt=0.0255)
+    for bad_threshold in (0.0, 1.5, float("nan")):
+        with pytest.raises(ScenarioError, match="sap_near_rigid_threshold"):
+            load_scenario(None, sap_near_rigid_threshold=bad_threshold)
+    assert build_station(load_scenario(None)).plant.get_sap_near_rigid_threshold() == 1.0  # Drake's default
+    assert build_station(load_scenario(None, sap_near_rigid_threshold=0.1)).plant.get_sap_near_rigid_threshold() == 0.1
 
 
 def test_ur10e_joint_command_station_tracks_commanded_joints():
