@@ -16,11 +16,12 @@ _CKPT = REPO_ROOT / "checkpoints"
 #: the committed policy each learned method runs by default (``--policy NAME`` of simulate, evaluate and
 #: deploy). ``residual``, GraspGF's full method, is the one docs/results.md reports: warm-started at the
 #: time-gated primitive, then 100k PPO steps at the accurate 1/960 s plant step
-#: (checkpoints/residual_960_warm/MANIFEST.md). The baselines and ablations are the 100k-step set learned
+#: (checkpoints/residual_960_warm/MANIFEST.md); ``ppo`` is PPO from scratch at the same step and budget
+#: (checkpoints/residual_960_ppo/MANIFEST.md). PPO(Goal) and the ablations are the 100k-step set learned
 #: in the faster 1/240 s RL configuration on the 508-grasp primitive (checkpoints/residual/MANIFEST.md).
 LEARNED_CHECKPOINTS = {
     "residual": _CKPT / "residual_960_warm" / "policy.pt",
-    "ppo": _CKPT / "residual" / "ppo.pt",
+    "ppo": _CKPT / "residual_960_ppo" / "policy.pt",
     "ppo_goal": _CKPT / "residual" / "ppo_goal.pt",
     "no_scale": _CKPT / "residual" / "no_scale.pt",
     "no_residual": _CKPT / "residual" / "no_residual.pt",

@@ -92,6 +92,19 @@ def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
     assert make_policy("no_scale", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "no_scale.pt").config.mode == "no_scale"
 
 
+def test_every_learned_policy_has_its_committed_checkpoint():
+    """Each learned name runs a committed file of its own mode, on the primitive beside it."""
+    from graspgf_drake.model_paths import LEARNED_CHECKPOINTS, REPO_ROOT
+    from graspgf_drake.residual.sb3_policy import load_actor
+    from systems.policies import LEARNED, learned_mode
+    from systems.residual_policy import primitive_of
+    assert set(LEARNED_CHECKPOINTS) == set(LEARNED)
+    for name, path in LEARNED_CHECKPOINTS.items():
+        assert path.is_file() and path.is_relative_to(REPO_ROOT / "checkpoints"), path
+        assert load_actor(path)[1].mode == learned_mode(name), path
+        assert primitive_of(path) == path.with_name("primitive.pt"), f"{path}: no primitive.pt beside it"
+
+
 @pytest.mark.parametrize("mode", ["full", "ppo", "ppo_goal"])
 def test_vec_env_on_the_task_env(spec, mode):
     """The residual VecEnv over the real GraspEnv: the baselines' info (fingertip distance) and the
