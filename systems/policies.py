@@ -5,8 +5,9 @@
 ``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
 residual policy on a^p (GraspGF's full method); ``ppo`` / ``ppo_goal``: the learned baselines and
 ``no_scale`` / ``no_residual``: the ablations w/o a^s and w/o a^r. Each learned one runs
-``residual_checkpoint`` if given, else its committed file (``model_paths.LEARNED_CHECKPOINTS``). A learned checkpoint holds its mode (ResidualConfig.mode); loading
-it under another policy's name is refused, so a table row always says what it ran.
+``residual_checkpoint`` if given, else its committed file (``model_paths.LEARNED_CHECKPOINTS``). A
+learned checkpoint holds its mode (ResidualConfig.mode); loading it under another policy's name is
+refused, so a table row always says what it ran.
 """
 
 from __future__ import annotations

@@ -117,13 +117,16 @@ KNOCKED_CM = 2.0
 FAILURE_MODES = ("knocked", "never_rose", "dropped")
 
 
-def failure_modes(records: list[dict], success_height: float = 0.10) -> dict[tuple[str, str], dict]:
+def failure_modes(records: list[dict], success_height: float | None = None) -> dict[tuple[str, str], dict]:
     """(method, split) -> how its failed episodes failed, one mode each, in this order: ``knocked``
     (the object moved > KNOCKED_CM during the grasping phase: the hand pushed it before the lift),
-    ``never_rose`` (not knocked; it rose less than ``success_height``, the task's rule: the hand never
-    held it), ``dropped`` (it rose that far, but the distance to the wrist grew too much: it slipped out).
+    ``never_rose`` (not knocked; it rose less than ``success_height``, default the task's
+    ``LiftTest.success_height``: the hand never held it), ``dropped`` (it rose that far, but the distance to the wrist grew too much: it slipped out).
     Returns ``{"failures": n, "episodes": N, mode: count, ...}``; errored episodes, and records without a
     lift height (older files), count as neither."""
+    if success_height is None:
+        from graspgf_drake.task.config import LiftTest
+        success_height = LiftTest().success_height
     out: dict[tuple[str, str], dict] = {}
     for r in records:
         if r.get("error") or not math.isfinite(_num(r.get("lift_height"))):
