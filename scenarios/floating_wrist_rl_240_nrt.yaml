@@ -1,6 +1,7 @@
 # The RL configuration at a 1/240 s plant step (issues 12 and 17): floating_wrist_240_nrt.yaml (SAP's
 # near-rigid threshold 0.5, which kept a^p's and scripted's outcomes of the accurate 1/960 s step on 160
-# paired episodes and the grasp verification pass rate inside its interval; docs/rollout_speed.md) with
+# paired episodes, the full method's too, and the grasp verification pass rate inside its interval, not the
+# time-gated primitive's, +7.5 points; docs/rollout_speed.md) with
 # the wrist path played from Drake's C++ trajectory source (outcome-neutral at 1/960 s), the paper's
 # full lift test kept. bench/bench_rollouts.py's step-4ms-nrt: ~5x the accurate configuration's agent steps/s.
 variant: floating_wrist
