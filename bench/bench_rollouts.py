@@ -9,6 +9,7 @@ Configurations (all on the paper's task, docs/paper_fidelity.md):
   step-2ms   cpp-wrist at 1/480 s        step-4ms  cpp-wrist at 1/240 s     step-8ms  at 1/120 s
   step-4ms-nrt  step-4ms with SAP's near-rigid threshold 0.5 (Drake's default: 1.0)
   nrt-240    scenarios/floating_wrist_240_nrt.yaml: accurate at 1/240 s with the threshold 0.5
+  step-8ms-nrt  step-8ms with the threshold 0.35
   rl-240     scenarios/floating_wrist_fast_240.yaml: step-4ms with the short lift test (the PPO runs')
   rl-120     scenarios/floating_wrist_fast_120.yaml: rl-240 at 1/120 s
 Each episode: reset, 50 agent steps of a scripted closing action through the gym env (observation
@@ -45,6 +46,9 @@ CONFIGS = {
     "step-4ms-nrt": dict(wrist_playback="joint_trajectory", time_step=1 / 240, wrist_command_period=1 / 240,
                          sap_near_rigid_threshold=0.5),
     "nrt-240": "scenarios/floating_wrist_240_nrt.yaml",  # the same, the wrist converted in Python (as measured)
+    # step-8ms with the threshold 0.35: a^p and scripted outcomes as accurate (docs/rollout_speed.md)
+    "step-8ms-nrt": dict(wrist_playback="joint_trajectory", time_step=1 / 120, wrist_command_period=1 / 120,
+                         sap_near_rigid_threshold=0.35),
     "rl-240": "scenarios/floating_wrist_fast_240.yaml",  # the PPO runs' configuration (short lift test)
     "rl-120": "scenarios/floating_wrist_fast_120.yaml",  # the same at 1/120 s (a candidate)
 }
