@@ -183,3 +183,13 @@ def test_joint_position_arm_command_needs_ur10e(tmp_path):
     with pytest.raises(ScenarioError, match="arm_command"):
         load_scenario("ur10e.yaml", arm_command="joints")
     assert load_scenario("ur10e.yaml").arm_command == "wrist_pose"
+
+
+def test_every_committed_scenario_file_loads():
+    """Each scenarios/*.yaml is a valid Scenario (a typo in a new file fails here, not in a long run)."""
+    from graspgf_drake.scenario import SCENARIO_DIR
+    files = sorted(SCENARIO_DIR.glob("*.yaml"))
+    assert len(files) >= 8
+    near_rigid = {f.name: load_scenario(f).sap_near_rigid_threshold for f in files}
+    assert near_rigid["floating_wrist.yaml"] == 1.0  # the accurate configuration keeps Drake's default
+    assert near_rigid["floating_wrist_rl_120_nrt.yaml"] == 0.35 and near_rigid["floating_wrist_rl_240_nrt.yaml"] == 0.5
