@@ -8,11 +8,11 @@ MODELS_DIR = REPO_ROOT / "models" / "sdf"
 SHADOW_HAND_SDF = MODELS_DIR / "shadow_hand.sdf"
 TABLE_SDF = MODELS_DIR / "table.sdf"
 UR10E_SDF = MODELS_DIR / "ur10e.sdf"
+CHECKPOINTS_DIR = REPO_ROOT / "checkpoints"
 #: the default GraspGF score network: the small network on all 1 592 train grasps (checkpoints/README.md
 #: says how it was made and how it measured against the 508- and 803-grasp ones beside it)
-PRIMITIVE_CHECKPOINT = REPO_ROOT / "checkpoints" / "graspgf_primitive_1592.pt"
+PRIMITIVE_CHECKPOINT = CHECKPOINTS_DIR / "graspgf_primitive_1592.pt"
 
-_CKPT = REPO_ROOT / "checkpoints"
 #: the committed policy each learned method runs by default (``--policy NAME`` of simulate, evaluate and
 #: deploy). ``residual``, GraspGF's full method, is the one docs/results.md reports: warm-started at the
 #: time-gated primitive, then 100k PPO steps at the accurate 1/960 s plant step
@@ -20,9 +20,9 @@ _CKPT = REPO_ROOT / "checkpoints"
 #: (checkpoints/residual_960_ppo/MANIFEST.md). PPO(Goal) and the ablations are the 100k-step set learned
 #: in the faster 1/240 s RL configuration on the 508-grasp primitive (checkpoints/residual/MANIFEST.md).
 LEARNED_CHECKPOINTS = {
-    "residual": _CKPT / "residual_960_warm" / "policy.pt",
-    "ppo": _CKPT / "residual_960_ppo" / "policy.pt",
-    "ppo_goal": _CKPT / "residual" / "ppo_goal.pt",
-    "no_scale": _CKPT / "residual" / "no_scale.pt",
-    "no_residual": _CKPT / "residual" / "no_residual.pt",
+    "residual": CHECKPOINTS_DIR / "residual_960_warm" / "policy.pt",
+    "ppo": CHECKPOINTS_DIR / "residual_960_ppo" / "policy.pt",
+    "ppo_goal": CHECKPOINTS_DIR / "residual" / "ppo_goal.pt",
+    "no_scale": CHECKPOINTS_DIR / "residual" / "no_scale.pt",
+    "no_residual": CHECKPOINTS_DIR / "residual" / "no_residual.pt",
 }

@@ -94,13 +94,13 @@ def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
 
 def test_every_learned_policy_has_its_committed_checkpoint():
     """Each learned name runs a committed file of its own mode, on the primitive beside it."""
-    from graspgf_drake.model_paths import LEARNED_CHECKPOINTS, REPO_ROOT
+    from graspgf_drake.model_paths import CHECKPOINTS_DIR, LEARNED_CHECKPOINTS
     from graspgf_drake.residual.sb3_policy import load_actor
     from systems.policies import LEARNED, learned_mode
     from systems.residual_policy import primitive_of
     assert set(LEARNED_CHECKPOINTS) == set(LEARNED)
     for name, path in LEARNED_CHECKPOINTS.items():
-        assert path.is_file() and path.is_relative_to(REPO_ROOT / "checkpoints"), path
+        assert path.is_file() and path.is_relative_to(CHECKPOINTS_DIR), path
         assert load_actor(path)[1].mode == learned_mode(name), path
         assert primitive_of(path) == path.with_name("primitive.pt"), f"{path}: no primitive.pt beside it"
 

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from graspgf_drake.task.config import LiftTest
+
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95 % Wilson score interval of a binomial proportion; (nan, nan) for n = 0."""
@@ -125,7 +127,6 @@ def failure_modes(records: list[dict], success_height: float | None = None) -> d
     Returns ``{"failures": n, "episodes": N, mode: count, ...}``; errored episodes, and records without a
     lift height (older files), count as neither."""
     if success_height is None:
-        from graspgf_drake.task.config import LiftTest
         success_height = LiftTest().success_height
     out: dict[tuple[str, str], dict] = {}
     for r in records:
