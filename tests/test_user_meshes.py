@@ -193,9 +193,11 @@ def test_folder_clis_refuse_bad_units_and_sizes_in_one_line(tmp_path, capsys):
     lines = [line for line in err.splitlines() if "error" in line]
     assert code == 1 and len(lines) == 1 and "bead.obj" in lines[0] and "implausible size" in lines[0]
     assert "Traceback" not in err and not (tmp_path / "out").exists()
-    code, err = _run(objects, ["--folder", str(folder), "--no-ycb", "--no-procedural", "--units", "mm",
-                               "--cache-dir", str(tmp_path / "c"), "--build", "5"], capsys)
-    assert code == 1 and "FAILED folder_brick" not in err  # the brick as mm is 8 cm: fine; the bead fails
+    code = objects(["--folder", str(folder), "--no-ycb", "--no-procedural", "--units", "m",
+                    "--cache-dir", str(tmp_path / "c"), "--build", "5"])
+    out, _ = capsys.readouterr()  # the build lines are on stdout
+    assert code == 1 and "FAILED folder_bead" in out and "implausible size" in out  # 1 mm across
+    assert "FAILED folder_brick" not in out and "folder_brick: " in out  # 8 cm in metres: fine
     code, err = _run(synthesize, ["--out", str(out), "--names", "folder_brick"], capsys)
     assert code == 2 and "--folder" in err and not (tmp_path / "out").exists()
 
@@ -251,3 +253,32 @@ def test_evaluate_and_env_take_folder_objects(folder_run, tmp_path, capsys):
                       library={"folders": [str(folder_run["folder"])]})()
     obs, info = env.reset(seed=1)
     assert info["object"] == "folder_brick" and obs["cloud"].shape == (1024, 3)
+
+
+def test_objects_cli_builds_in_worker_processes_as_in_one(tmp_path, capsys):
+    """`--workers 2` builds every object once (the same meta.json as a one-process build) and still
+    names the mesh that failed; the exit code says a build failed."""
+    from graspgf_drake.objects.__main__ import main as objects
+    folder = tmp_path / "m"
+    folder.mkdir()
+    _sphere(folder / "bead.obj", 0.0005)
+    _sphere(folder / "ball.obj", 0.03)
+    trimesh.creation.box(extents=[0.05, 0.06, 0.08]).export(folder / "brick.obj")
+    runs = {}
+    for workers in (1, 2):
+        cache = tmp_path / f"c{workers}"
+        code = objects(["--folder", str(folder), "--no-ycb", "--no-procedural", "--cache-dir", str(cache),
+                        "--build", "5", "--workers", str(workers)])
+        out, err = capsys.readouterr()  # one line per object on stdout, the progress bar on stderr
+        assert code == 1 and "FAILED folder_bead" in out and "folder_brick: " in out and "Traceback" not in err
+        built = sorted(p.parent.name for p in cache.rglob("meta.json"))
+        runs[workers] = {n: json.loads(next(cache.rglob(f"{n}/meta.json")).read_text()) for n in built}
+    assert sorted(runs[1]) == sorted(runs[2]) and len(runs[1]) == 2
+    def outcome(meta):  # what was built, without the build's own wall times
+        rest = {k: v for k, v in meta["rest_pose"].items() if k != "tried"}
+        rest["drop_test"] = {k: v for k, v in rest["drop_test"].items() if k != "seconds"}
+        return [meta[k] for k in ("fingerprint", "scale", "collision", "n_collision_pieces")] + [rest]
+    for name, meta in runs[1].items():
+        assert outcome(runs[2][name]) == outcome(meta), name
+    code, err = _run(objects, ["--build", "1", "--workers", "0", "--cache-dir", str(tmp_path / "c0")], capsys)
+    assert code == 2 and "--workers" in err and not (tmp_path / "c0").exists()
