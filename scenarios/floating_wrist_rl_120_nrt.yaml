@@ -4,8 +4,9 @@
 # on the 160 episodes of docs/results.md: a^p 20.0 % against 19.4 % (14 / 15), scripted 72.5 % against
 # 71.2 % (10 / 12), the full method 34.4 % against 30.0 % (11 / 18, p 0.26), the time-gated primitive 38.1 %
 # against 31.2 % (10 / 21, p 0.07). bench/bench_rollouts.py's step-8ms-nrt: 187 agent steps/s, 7.85x the
-# accurate configuration in the same run. Grasp verification not yet checked here; evaluation keeps
-# floating_wrist.yaml.
+# accurate configuration in the same run. Grasp verification of the 201 grasps of docs/rollout_speed.md:
+# 174 / 201 (87 %) against accurate 179 / 201 ([84, 93] %), transfer 163 / 179. Evaluation keeps
+# floating_wrist.yaml (the time-gated primitive is easier here).
 variant: floating_wrist
 time_step: 0.008333333333333333    # 1/120 s: 4 plant steps per policy tick (the released code's)
 policy_dt: 0.03333333333333333
