@@ -1,9 +1,11 @@
 """Stable-Baselines3 callbacks of the residual training: KL-adaptive learning rate, wall-time split
-(env vs learner), progress bar, CSV log, periodic checkpoints with RNG state, held-out evaluation."""
+(env vs learner), progress bar, CSV log, periodic checkpoints with RNG state, held-out evaluation, and
+ILAD's behaviour-cloning steps on demonstrations."""
 
 from __future__ import annotations
 
 import csv
+import math
 import os
 import random
 import time
@@ -301,3 +303,60 @@ class TrainingMonitor(BaseCallback):
         self._csv.close()
         if self._bar is not None:
             self._bar.close()
+
+
+class DemoBC(BaseCallback):
+    """Behaviour-cloning steps after every PPO update (DAPG's augmentation, as ILAD learns): before each
+    rollout, ``minibatches`` Adam steps of ``weight * decay ** k * MSE(mean action, demonstrated action)``
+    on random demonstration minibatches, k = the PPO iterations since ``start_after`` agent steps (the
+    critic warm-up), with PPO's own optimizer and learning rate and its gradient-norm clip. The
+    weight depends only on the agent steps, so a resumed run continues the same schedule. One row per
+    iteration in ``log_path`` (CSV): iteration, agent steps, weight, the mean cloning MSE."""
+
+    def __init__(self, obs: np.ndarray, action: np.ndarray, weight: float, decay: float, batch_size: int,
+                 minibatches: int, samples_per_iteration: int, start_after: int = 0, log_path: Path | None = None,
+                 seed: int = 0, max_grad_norm: float = 1.0, min_weight: float = 1e-3):
+        super().__init__()
+        if not (weight >= 0 and math.isfinite(weight)) or not 0 < decay <= 1:
+            raise ValueError(f"behaviour-cloning weight {weight} >= 0 and decay {decay} in (0, 1] expected")
+        self.obs, self.action = torch.as_tensor(obs), torch.as_tensor(action)
+        self.weight, self.decay, self.batch_size = float(weight), float(decay), int(batch_size)
+        self.minibatches, self.per_iteration = int(minibatches), max(1, int(samples_per_iteration))
+        self.start_after, self.log_path = int(start_after), log_path
+        self.max_grad_norm, self.min_weight = float(max_grad_norm), float(min_weight)
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self.history: list[tuple[int, int, float, float]] = []
+
+    def current_weight(self, num_timesteps: int) -> float:
+        if num_timesteps < self.start_after:
+            return 0.0
+        return self.weight * self.decay ** ((num_timesteps - self.start_after) // self.per_iteration)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:  # after PPO's update (and before the first rollout)
+        steps = int(self.model.num_timesteps)
+        w = self.current_weight(steps)
+        if w < self.min_weight or steps == 0:
+            return
+        policy = self.model.policy
+        policy.set_training_mode(True)
+        losses = []
+        for _ in range(self.minibatches):
+            b = torch.randint(len(self.obs), (self.batch_size,), generator=self.generator)
+            mse = torch.nn.functional.mse_loss(policy.actor_output(self.obs[b]), self.action[b])
+            policy.optimizer.zero_grad()
+            (w * mse).backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
+            policy.optimizer.step()
+            losses.append(float(mse.detach()))
+        policy.set_training_mode(False)
+        row = (steps // self.per_iteration, steps, w, float(np.mean(losses)))
+        self.history.append(row)
+        if self.log_path is not None:
+            new = not Path(self.log_path).exists()
+            with open(self.log_path, "a") as f:
+                if new:
+                    f.write("iteration,timesteps,bc_weight,bc_mse\n")
+                f.write(f"{row[0]},{row[1]},{row[2]:.5f},{row[3]:.6f}\n")

@@ -13,9 +13,9 @@ from graspgf_drake.residual.config import N_ACT
 def compose_action(out: np.ndarray, primitive: np.ndarray | None, mode: str = "full") -> np.ndarray:
     """(B, out_dim) or (out_dim,) network output and a^p (B, 18) -> clipped action (B, 18) / (18,).
 
-    full: a^p * out[:18] + out[18:]; no_scale: a^p + out; no_residual: a^p * out; ppo, ppo_goal: out."""
+    full: a^p * out[:18] + out[18:]; no_scale: a^p + out; no_residual: a^p * out; ppo, ppo_goal, ilad: out."""
     out = np.asarray(out, dtype=float)
-    if mode in ("ppo", "ppo_goal"):
+    if mode in ("ppo", "ppo_goal", "ilad"):
         a = out
     else:
         ap = np.asarray(primitive, dtype=float)

@@ -6,6 +6,9 @@ Modes (``mode``):
   ``no_residual``  a = a^p * a^s (ablation "w/o a^r"; 18 outputs)
   ``ppo``          a = out (PPO from scratch; no a^p input; 18 outputs; fingertip-distance reward)
   ``ppo_goal``     a = out with the grasp's joints J* as a goal input (PPO(Goal); goal-distance reward)
+  ``ilad``         a = out, observation and reward as ``ppo``; learned from demonstrations of the scripted
+                   closer, then by PPO with a decaying behaviour-cloning term (the paper's ILAD baseline;
+                   graspgf_drake.residual.demonstrations)
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-MODES = ("full", "no_scale", "no_residual", "ppo", "ppo_goal")
+MODES = ("full", "no_scale", "no_residual", "ppo", "ppo_goal", "ilad")
 N_ACT = 18
 N_UNDER = 4
 HISTORY = 5
@@ -87,13 +90,18 @@ class ResidualConfig:
         return self.mode in ("full", "no_scale", "no_residual")
 
     @property
+    def fingertip_reward(self) -> bool:
+        """The PPO baseline's dense reward (fingertip-to-object distance): ``ppo`` and ``ilad``."""
+        return self.mode in ("ppo", "ilad")
+
+    @property
     def out_dim(self) -> int:
         return 2 * N_ACT if self.mode == "full" else N_ACT
 
     @property
     def extra_dim(self) -> int:
-        """a^p (residual modes) or J* (ppo_goal) in the state; nothing for ppo."""
-        return 0 if self.mode == "ppo" else N_ACT
+        """a^p (residual modes) or J* (ppo_goal) in the state; nothing for ppo and ilad."""
+        return 0 if self.mode in ("ppo", "ilad") else N_ACT
 
     @property
     def state_dim(self) -> int:

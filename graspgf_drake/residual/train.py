@@ -8,6 +8,9 @@
                  --lr 3e-5 --out out/warm    # from the warm start at the time-gated primitive (residual.warm_start)
     python -m graspgf_drake.residual.train --baseline ppo --out out/ppo         # PPO from scratch
     python -m graspgf_drake.residual.train --no-scale --out out/no_scale        # ablation w/o a^s
+    python -m graspgf_drake.residual.warm_start --ilad --out out/ilad_bc/policy.pt   # ILAD: clone the scripted closer
+    python -m graspgf_drake.residual.train --baseline ilad --init-actor out/ilad_bc/policy.pt --out out/ilad
+                 # then PPO with a decaying cloning term on the demos.npz beside the actor (or --demos)
 
 Rollouts run in ``--n-envs`` subprocess workers (SB3 SubprocVecEnv of systems.grasp_env.GraspEnv);
 the main process computes a^p for all workers in one batched call, the reward and the policy's
@@ -183,8 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="cpu: PointNet 3-64-128-256 on 256 points, 512-wide MLPs (default); small: 3-32-64-128, "
                          "256-wide (~3x cheaper learner); released: 3-64-128-512-1024 on 1024 points (GPU)")
     mode = ap.add_mutually_exclusive_group()
-    mode.add_argument("--baseline", choices=("ppo", "ppo_goal"), default=None,
-                      help="ppo: from scratch (fingertip distance + rise + success); ppo_goal: J* as goal input")
+    mode.add_argument("--baseline", choices=("ppo", "ppo_goal", "ilad"), default=None,
+                      help="ppo: from scratch (fingertip distance + rise + success); ppo_goal: J* as goal input; "
+                           "ilad: ppo's policy and reward, learning from --demos too (residual.demonstrations)")
     mode.add_argument("--no-scale", action="store_true", help="ablation w/o a^s: a = a^p + a^r")
     mode.add_argument("--no-residual", action="store_true", help="ablation w/o a^r: a = a^p * a^s")
     ap.add_argument("--plain-init", action="store_true", help="the paper's plain init instead of starting at a^p")
@@ -196,6 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "rate not adapted): the first updates fit the value of the starting policy")
     ap.add_argument("--reward-sim", choices=("released", "paper"), default="released",
                     help="r_sim normalisation: released (0.1, /(0.05*18)) or paper (0.09, sign)")
+    ap.add_argument("--demos", type=Path, default=None,
+                    help="ilad: the demonstrations (warm_start --ilad's demos.npz; default: the one beside --init-actor)")
+    ap.add_argument("--bc-weight", type=float, default=1.0,
+                    help="ilad: the behaviour-cloning MSE's weight at the first update (decays by --bc-decay per update)")
+    ap.add_argument("--bc-decay", type=float, default=0.95, help="ilad: the weight's factor per PPO iteration (DAPG's)")
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--kl-target", type=float, default=0.016)
     ap.add_argument("--kl-stop", type=float, default=0.0, metavar="KL",
@@ -227,6 +236,8 @@ def main(argv=None) -> int:
         ap.error(f"--kl-stop {args.kl_stop}: expected a KL >= 0 (0: off)")
     if args.threads < 1 or args.learner_threads < 0:
         ap.error(f"--threads {args.threads} / --learner-threads {args.learner_threads}: expected >= 1 / >= 0")
+    if not (args.bc_weight >= 0 and math.isfinite(args.bc_weight)) or not 0 < args.bc_decay <= 1:
+        ap.error(f"--bc-weight {args.bc_weight} >= 0 and --bc-decay {args.bc_decay} in (0, 1] expected")
     if args.n_steps < 1 or args.n_steps * args.n_envs < 2:
         ap.error(f"--n-steps {args.n_steps} with --n-envs {args.n_envs}: PPO needs at least 2 samples an update")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -296,7 +307,23 @@ def main(argv=None) -> int:
     in_workers = config.uses_primitive and args.primitive_in == "workers"
     primitive = load_primitive(args.checkpoint) if config.uses_primitive and not in_workers else None
     worker_ckpt = str(args.checkpoint) if in_workers else None
-    fingertip = config.mode == "ppo"
+    fingertip = config.fingertip_reward
+    demos = None
+    if config.mode == "ilad":
+        from graspgf_drake.residual.demonstrations import load_demos
+        path = args.demos or (args.init_actor.with_name("demos.npz") if args.init_actor else None)
+        if path is None and state:
+            path = Path(state["args"].get("demos") or "")
+        if not path or not Path(path).is_file():
+            ap.error("--baseline ilad needs --demos (python -m graspgf_drake.residual.warm_start --ilad writes them)")
+        try:
+            demos = load_demos(path, config)
+        except ValueError as e:
+            ap.error(str(e))
+        args.demos = Path(path)
+        print(f"ilad: {len(demos[0])} demonstrated states from {path}")
+    elif args.demos is not None:
+        ap.error(f"--demos is for --baseline ilad; this run is {config.mode!r}")
     venv = make_vec_env(str(args.data), train_names, args.n_envs, args, seed, "train", fingertip, worker_ckpt)
     env = VecMonitor(ResidualVecEnv(venv, config, primitive, seed=seed))
     eval_env = None
@@ -357,7 +384,14 @@ def main(argv=None) -> int:
                                               "eval_data": str(eval_data) if eval_data else None,
                                               "primitive": str(args.checkpoint) if config.uses_primitive else None,
                                               "init_actor": init_actor}, indent=1))
-    callbacks = [kl, mon] + ([CriticWarmup(args.critic_warmup, freeze_encoder=actor_reads_encoder(model.policy))]
+    bc = []
+    if demos is not None:  # before the monitor: its time counts as the learner's
+        from graspgf_drake.residual.callbacks import DemoBC
+        per_iteration = args.n_steps * args.n_envs
+        bc = [DemoBC(*demos, weight=args.bc_weight, decay=args.bc_decay, batch_size=args.batch_size,
+                     minibatches=math.ceil(per_iteration / args.batch_size), samples_per_iteration=per_iteration,
+                     start_after=args.critic_warmup, log_path=out / "bc.csv", seed=args.seed)]
+    callbacks = [kl, *bc, mon] + ([CriticWarmup(args.critic_warmup, freeze_encoder=actor_reads_encoder(model.policy))]
                              if args.critic_warmup else [])
     if args.learner_threads and args.learner_threads != args.threads:
         callbacks.append(LearnerThreads(args.learner_threads, args.threads))

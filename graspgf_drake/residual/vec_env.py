@@ -69,7 +69,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def _observe(self, obs: dict) -> np.ndarray:
         self._q = joints_from_normalised(obs["joints"])
         self._ap = self._primitive(obs)
-        extra = {"ppo": None, "ppo_goal": hd.normalise_joints(self._goal)}.get(self.config.mode, self._ap)
+        extra = {"ppo": None, "ilad": None, "ppo_goal": hd.normalise_joints(self._goal)}.get(self.config.mode, self._ap)
         return build_obs(np.asarray(obs["joints"]), np.asarray(obs["underactuated"]), obs["wrist_history"],
                          obs["cloud"], self._subset, extra)
 
@@ -81,6 +81,16 @@ class ResidualVecEnv(VecEnvWrapper):
     def ticks(self) -> np.ndarray:
         """(n_envs,) the tick each env's next action is for (0 at an episode's first)."""
         return self._tick.copy()
+
+    @property
+    def joints(self) -> np.ndarray:
+        """(n_envs, 18) the measured joints (rad) of the current observations."""
+        return self._q.copy()
+
+    @property
+    def goal_joints(self) -> np.ndarray:
+        """(n_envs, 18) each env's target grasp J* (rad): privileged, for demonstrations and PPO(Goal)."""
+        return self._goal.copy()
 
     @property
     def primitive_action(self) -> np.ndarray:
@@ -122,7 +132,7 @@ class ResidualVecEnv(VecEnvWrapper):
         if cfg.uses_primitive:
             dense = np.where(rewards.r_sim_due(self._tick, rc.sim_every),
                              rewards.r_sim(self._ap, q_next - self._q, rc, cfg.action_scale), 0.0)
-        elif cfg.mode == "ppo":
+        elif cfg.fingertip_reward:
             dense = -rc.distance * np.array([float(info.get("fingertip_distance", 0.0)) for info in infos])
         else:
             dense = rewards.r_goal(q_next, self._goal, rc)

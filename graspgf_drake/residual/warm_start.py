@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
+from graspgf_drake.residual.demonstrations import save_demos, scripted_output
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -59,7 +60,8 @@ def teacher_output(ticks: np.ndarray, primitive: np.ndarray, mode: str, horizon:
 
 
 def collect(env, episodes: int, close_steps: int, noise: float, rng: np.random.Generator, progress: bool = True):
-    """Run the teacher (+ noise) for ``episodes`` episodes on ``env`` (a ResidualVecEnv); returns
+    """Run the teacher (+ noise) for ``episodes`` episodes on ``env`` (a ResidualVecEnv; in mode ``ilad`` the
+    teacher is the scripted closer, whose actions are clipped to (-1, 1) as executed); returns
     (obs (N, obs_dim) float32, target (N, out_dim) float32, episode id (N,), tick (N,), per-episode
     success list)."""
     from tqdm import tqdm
@@ -72,12 +74,17 @@ def collect(env, episodes: int, close_steps: int, noise: float, rng: np.random.G
     bar = tqdm(total=episodes, desc="teacher episodes", unit="ep", disable=not progress)
     while len(successes) < episodes:
         ticks = env.ticks
-        target = teacher_output(ticks, env.primitive_action, cfg.mode, cfg.horizon, close_steps)
+        if cfg.mode == "ilad":  # the scripted closer: ILAD's demonstrations (residual.demonstrations)
+            target = scripted_output(ticks, env.joints, env.goal_joints, cfg.horizon, close_steps, cfg.action_scale)
+        else:
+            target = teacher_output(ticks, env.primitive_action, cfg.mode, cfg.horizon, close_steps)
         ts.append(ticks)
         xs.append(obs.copy())
         ys.append(target.astype(np.float32))
         ids.append(ep_id.copy())
         act = target + noise * rng.standard_normal(target.shape)
+        if not cfg.uses_primitive:
+            act = np.clip(act, -1.0, 1.0)  # the action space of the modes without a^p
         obs, _, dones, infos = env.step(act.astype(np.float32))
         for i in np.flatnonzero(dones):
             if len(successes) < episodes:
@@ -201,6 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--network", choices=("cpu", "small", "released", "tiny"), default="cpu")
     ap.add_argument("--no-scale", action="store_true", help="the ablation w/o a^s (a = a^p + a^r)")
     ap.add_argument("--no-residual", action="store_true", help="the ablation w/o a^r (a = a^p * a^s)")
+    ap.add_argument("--ilad", action="store_true",
+                    help="the ILAD baseline's behaviour cloning instead: the teacher is the scripted closer (J* over "
+                         "the last --close-steps ticks), the policy PPO's (no a^p); the states and actions are "
+                         "also written to demos.npz beside --out, for train --baseline ilad --demos")
     ap.add_argument("--init-std", type=float, default=0.3, help="the exported policy's exploration std")
     ap.add_argument("--epochs", type=int, default=15)
     ap.add_argument("--batch-size", type=int, default=64)
@@ -261,8 +272,10 @@ def main(argv=None) -> int:
         ap.error("--episodes >= 2, --epochs >= 1 and --n-envs >= 1 expected")
     if not (0 < args.init_std < 10 and math.isfinite(args.init_std)) or not (args.noise >= 0 and math.isfinite(args.noise)):
         ap.error(f"--init-std {args.init_std} in (0, 10) and --noise {args.noise} >= 0 expected")
-    if args.no_scale and args.no_residual:
-        ap.error("--no-scale and --no-residual: give at most one")
+    if args.no_scale + args.no_residual + args.ilad > 1:
+        ap.error("--no-scale, --no-residual and --ilad: give at most one")
+    if args.ilad and args.profile:
+        ap.error("--profile draws the gate (a^s) of full-method actors; --ilad has none")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
     torch.set_num_threads(args.threads)
@@ -272,7 +285,7 @@ def main(argv=None) -> int:
     from graspgf_drake.residual.train import load_primitive, make_vec_env
     from graspgf_drake.residual.vec_env import ResidualVecEnv
 
-    mode = "no_scale" if args.no_scale else "no_residual" if args.no_residual else "full"
+    mode = "no_scale" if args.no_scale else "no_residual" if args.no_residual else "ilad" if args.ilad else "full"
     network = dataclasses.replace(NETWORKS[args.network], log_std_init=math.log(args.init_std))
     config = ResidualConfig(mode=mode, network=network)
     profiled = load_profiled_actors(args.profile) if args.profile else None
@@ -288,7 +301,7 @@ def main(argv=None) -> int:
     args.ray_address = None
     t0 = time.time()
     venv = make_vec_env(str(args.data), names, args.n_envs, args, args.seed, "train", False)
-    env = ResidualVecEnv(venv, config, load_primitive(args.checkpoint), seed=args.seed)
+    env = ResidualVecEnv(venv, config, load_primitive(args.checkpoint) if config.uses_primitive else None, seed=args.seed)
     try:
         x, y, ep, ticks, successes = collect(env, args.episodes, args.close_steps, args.noise, rng,
                                              not args.no_progress)
@@ -307,7 +320,11 @@ def main(argv=None) -> int:
         policy.log_std.fill_(math.log(args.init_std))
     out = args.out
     out.parent.mkdir(parents=True, exist_ok=True)
-    summary = {"teacher": f"primitive_timed (a^p over the last {args.close_steps} ticks)",
+    teacher = (f"scripted closer (straight line to J* over the last {args.close_steps} ticks)" if args.ilad else
+               f"primitive_timed (a^p over the last {args.close_steps} ticks)")
+    if not config.uses_primitive:  # no a^s: the gate agreement says nothing
+        scores = {k: v for k, v in scores.items() if "gate" not in k}
+    summary = {"teacher": teacher,
                "episodes": len(successes), "samples": int(len(x)),
                "teacher_success_with_noise": float(np.mean(successes)), "noise": args.noise,
                "data": str(args.data), "objects": len(names), "scenario": str(args.scenario) if args.scenario else None,
@@ -316,14 +333,22 @@ def main(argv=None) -> int:
                "epochs": args.epochs, "lr": args.lr, "init_std": args.init_std, "network": args.network,
                "seed": args.seed, "collect_s": round(t_collect, 1), "fit_s": round(t_fit, 1), **scores}
     export_actor(policy, config, out, num_timesteps=0, warm_start=summary)
+    prim = out.parent / "primitive.pt"  # the a^p this actor imitates travels with it (primitive_of; ilad: unused)
+    if args.checkpoint.resolve() != prim.resolve():
+        shutil.copyfile(args.checkpoint, prim)
+    if args.ilad:
+        demos = save_demos(out.parent / "demos.npz", x, y, ep, ticks, successes, config)
+        (out.parent / "warm_start.json").write_text(json.dumps({**summary, "demos": str(demos),
+                                                               "argv": sys.argv[1:] if argv is None else argv}, indent=1))
+        print(f"ILAD behaviour cloning: {len(successes)} scripted episodes ({np.mean(successes):.0%} success with "
+              f"noise {args.noise}), {len(x)} samples in {t_collect:.0f} s; fit {t_fit:.0f} s: val MSE "
+              f"{scores['val_mse']:.4f}; -> {out}, {demos}")
+        return 0
     val = validation_mask(ep)
     val = val if val.any() else ~val  # too few episodes to hold some out: the profile of the training ones
     plot_gate({"warm start (validation episodes)": gate_profile(policy, x[val], ticks[val], config.horizon)},
               out.parent / "warm_start_gate.png", args.close_steps,
               title=f"warm start: gate agreement {scores['val_gate_agreement']:.1%} on validation episodes")
-    prim = out.parent / "primitive.pt"  # the a^p this actor imitates travels with it (primitive_of)
-    if args.checkpoint.resolve() != prim.resolve():
-        shutil.copyfile(args.checkpoint, prim)
     (out.parent / "warm_start.json").write_text(json.dumps({**summary, "argv": sys.argv[1:] if argv is None else argv},
                                                            indent=1))
     print(f"warm start: {len(successes)} teacher episodes ({np.mean(successes):.0%} success with noise "
