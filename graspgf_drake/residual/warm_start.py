@@ -21,6 +21,11 @@ bit for bit the policy's), executing the teacher's output plus Gaussian noise of
 exploration PPO will add, so the states cover what PPO visits; the targets stay the clean gate).
 Fit: mean-squared error of the actor's mean output (encoder, actor branch, action layer; the critic
 untouched), validated on the last 20 % of the episodes; the std is set to ``--init-std``.
+
+``--ilad``: the same collection and fit with another teacher, for the ILAD baseline
+(:mod:`graspgf_drake.residual.demonstrations`): the scripted closer, which knows the target grasp's
+J*, demonstrates to the PPO baseline's policy, which does not; the states and actions are also
+written to ``demos.npz`` for the cloning term of ``train --baseline ilad``.
 """
 
 from __future__ import annotations
