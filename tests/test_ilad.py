@@ -96,11 +96,28 @@ def test_behaviour_cloning_moves_the_policy_to_the_demonstrations_with_a_decayin
     assert mse(model) < 0.75 * start and mse(model) < 0.75 * mse(plain), (start, mse(model), mse(plain))
     rows = (tmp_path / "bc.csv").read_text().splitlines()
     assert rows[0] == "iteration,timesteps,bc_weight,bc_mse" and [r.split(",")[1] for r in rows[1:]] == ["20", "40"]
-    assert [bc.current_weight(s) for s in (0, 20, 40, 60)] == [1.0, 0.5, 0.25, 0.125]
+    assert [float(r.split(",")[2]) for r in rows[1:]] == [1.0, 0.5]
+    assert [bc.current_weight(s) for s in (0, 20, 40, 60)] == [0.0, 1.0, 0.5, 0.25]
     late = DemoBC(x, y, weight=1.0, decay=0.5, batch_size=8, minibatches=1, samples_per_iteration=20, start_after=40)
-    assert [late.current_weight(s) for s in (20, 40, 60)] == [0.0, 1.0, 0.5]
+    assert [late.current_weight(s) for s in (20, 40, 60, 80)] == [0.0, 0.0, 1.0, 0.5]
     with pytest.raises(ValueError, match="decay"):
         DemoBC(x, y, weight=1.0, decay=0.0, batch_size=8, minibatches=1, samples_per_iteration=20)
+
+
+def test_behaviour_cloning_waits_for_the_critic_warm_up():
+    """With CriticWarmup (the actor frozen up to and including its step count), the cloning starts with
+    the first update after it; the actor does not move during the warm-up."""
+    from graspgf_drake.residual.callbacks import CriticWarmup, DemoBC
+    from test_residual import _tiny_ppo
+    model = _tiny_ppo(ILAD)
+    x = np.random.default_rng(2).uniform(-1, 1, (64, ILAD.obs_dim)).astype(np.float32)
+    y = np.full((64, 18), 0.6, np.float32)
+    bc = DemoBC(x, y, weight=1.0, decay=0.9, batch_size=16, minibatches=4, samples_per_iteration=20, start_after=40)
+    before = model.policy.action_net.weight.detach().clone()
+    model.learn(total_timesteps=40, callback=[bc, CriticWarmup(40)])  # the warm-up only: frozen, no cloning
+    assert torch.equal(model.policy.action_net.weight, before) and bc.history == []
+    model.learn(total_timesteps=40, callback=[bc, CriticWarmup(40)], reset_num_timesteps=False)
+    assert [h[1] for h in bc.history] == [60] and bc.history[0][2] == 1.0
 
 
 def test_train_cli_refuses_ilad_without_demonstrations(tmp_path, capsys):

@@ -308,8 +308,8 @@ class TrainingMonitor(BaseCallback):
 class DemoBC(BaseCallback):
     """Behaviour-cloning steps after every PPO update (DAPG's augmentation, as ILAD learns): before each
     rollout, ``minibatches`` Adam steps of ``weight * decay ** k * MSE(mean action, demonstrated action)``
-    on random demonstration minibatches, k = the PPO iterations since ``start_after`` agent steps (the
-    critic warm-up), with PPO's own optimizer and learning rate and its gradient-norm clip. The
+    on random demonstration minibatches, k = the PPO updates since the first past ``start_after`` agent
+    steps (the critic warm-up), with PPO's own optimizer and learning rate and its gradient-norm clip. The
     weight depends only on the agent steps, so a resumed run continues the same schedule. One row per
     iteration in ``log_path`` (CSV): iteration, agent steps, weight, the mean cloning MSE."""
 
@@ -328,9 +328,12 @@ class DemoBC(BaseCallback):
         self.history: list[tuple[int, int, float, float]] = []
 
     def current_weight(self, num_timesteps: int) -> float:
-        if num_timesteps < self.start_after:
+        """The weight after the update that ended at ``num_timesteps``: 0 until the first update past
+        the warm-up (CriticWarmup freezes the actor up to and including ``start_after``), then
+        ``weight``, ``weight * decay``, ..."""
+        if num_timesteps <= self.start_after:
             return 0.0
-        return self.weight * self.decay ** ((num_timesteps - self.start_after) // self.per_iteration)
+        return self.weight * self.decay ** ((num_timesteps - self.start_after - 1) // self.per_iteration)
 
     def _on_step(self) -> bool:
         return True
@@ -338,9 +341,9 @@ class DemoBC(BaseCallback):
     def _on_rollout_start(self) -> None:  # after PPO's update (and before the first rollout)
         steps = int(self.model.num_timesteps)
         w = self.current_weight(steps)
-        if w < self.min_weight or steps == 0:
-            return
         policy = self.model.policy
+        if w < self.min_weight or not all(p.requires_grad for p in policy.action_net.parameters()):
+            return  # nothing to clone yet, or the actor frozen (critic warm-up)
         policy.set_training_mode(True)
         losses = []
         for _ in range(self.minibatches):
