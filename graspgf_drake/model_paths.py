@@ -17,9 +17,9 @@ PRIMITIVE_CHECKPOINT = CHECKPOINTS_DIR / "graspgf_primitive_1592.pt"
 #: deploy). ``residual``, GraspGF's full method, is the one docs/results.md reports: warm-started at the
 #: time-gated primitive, then 100k PPO steps at the accurate 1/960 s plant step
 #: (checkpoints/residual_960_warm/MANIFEST.md); ``ppo`` is PPO from scratch at the same step and budget
-#: (checkpoints/residual_960_ppo/MANIFEST.md). ``no_residual`` (w/o a^r) is a 100k-step run in the 1/120 s
-#: RL configuration whose outcomes match the accurate step (scenarios/floating_wrist_rl_120_nrt.yaml, its
-#: MANIFEST.md); PPO(Goal) and ``no_scale`` are the older 100k-step set learned in the 1/240 s
+#: (checkpoints/residual_960_ppo/MANIFEST.md). ``no_residual`` (w/o a^r) and ``ilad`` are 100k-step runs in
+#: the 1/120 s RL configuration whose outcomes match the accurate step (scenarios/floating_wrist_rl_120_nrt.yaml,
+#: their MANIFEST.md); PPO(Goal) and ``no_scale`` are the older 100k-step set learned in the 1/240 s
 #: configuration on the 508-grasp primitive (checkpoints/residual/MANIFEST.md).
 LEARNED_CHECKPOINTS = {
     "residual": CHECKPOINTS_DIR / "residual_960_warm" / "policy.pt",
@@ -27,4 +27,5 @@ LEARNED_CHECKPOINTS = {
     "ppo_goal": CHECKPOINTS_DIR / "residual" / "ppo_goal.pt",
     "no_scale": CHECKPOINTS_DIR / "residual" / "no_scale.pt",
     "no_residual": CHECKPOINTS_DIR / "residual_120_no_residual" / "policy.pt",
+    "ilad": CHECKPOINTS_DIR / "residual_120_ilad" / "policy.pt",
 }

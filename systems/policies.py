@@ -3,8 +3,9 @@
 ``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
 ``primitive``: a^p every tick (the paper's "w/o RL"); ``primitive_timed``: a^p over the last
 ``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
-residual policy on a^p (GraspGF's full method); ``ppo`` / ``ppo_goal``: the learned baselines and
-``no_scale`` / ``no_residual``: the ablations w/o a^s and w/o a^r. Each learned one runs
+residual policy on a^p (GraspGF's full method); ``ppo`` / ``ppo_goal`` / ``ilad``: the learned baselines
+(``ilad``: PPO with behaviour cloning of the scripted closer's demonstrations) and ``no_scale`` /
+``no_residual``: the ablations w/o a^s and w/o a^r. Each learned one runs
 ``residual_checkpoint`` if given, else its committed file (``model_paths.LEARNED_CHECKPOINTS``). A
 learned checkpoint holds its mode (ResidualConfig.mode); loading it under another policy's name is
 refused, so a table row always says what it ran.
@@ -17,7 +18,7 @@ from pathlib import Path
 from graspgf_drake.task.config import TaskConfig
 from graspgf_drake.task.scripted import CloseToJoints
 
-LEARNED = ("residual", "ppo", "ppo_goal", "no_scale", "no_residual")
+LEARNED = ("residual", "ppo", "ppo_goal", "ilad", "no_scale", "no_residual")
 POLICIES = ("scripted", "primitive", "primitive_timed") + LEARNED
 
 

@@ -11,7 +11,7 @@ closes the hand, then the paper's lift test decides success. Policies: ``primiti
 score network alone, a^p as the action every tick, from ``--checkpoint``: the paper's "w/o RL"),
 ``primitive_timed`` (a^p over the last 25 ticks only: GraspGF's "how" with a fixed "when"),
 ``scripted`` (straight-line close to the grasp's joints over the last 25 ticks: a privileged
-baseline), ``residual`` / ``ppo`` / ``ppo_goal`` / ``no_scale`` / ``no_residual`` (policies trained
+baseline), ``residual`` / ``ppo`` / ``ppo_goal`` / ``ilad`` / ``no_scale`` / ``no_residual`` (policies trained
 by ``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default the committed
 one named in ``graspgf_drake.model_paths.LEARNED_CHECKPOINTS``, each on the primitive it was trained
 on; ``residual`` is GraspGF's full method), ``auto`` (the default: ``scripted``). ``auto`` will pick
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="episode seed (trajectory, placement, grasp)")
     ap.add_argument("--grasps", type=Path, default=DEFAULT_GRASPS, help="grasp data set .npz")
     ap.add_argument("--policy", choices=("auto",) + POLICIES,
-                    default="auto", help="residual / ppo / ppo_goal / no_scale / no_residual: a policy trained by "
+                    default="auto", help="residual / ppo / ppo_goal / ilad / no_scale / no_residual: a policy trained by "
                     "graspgf_drake.residual.train")
     ap.add_argument("--residual-checkpoint", type=Path, default=None,
                     help="trained policy for a learned --policy (default: its committed one, "

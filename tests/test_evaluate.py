@@ -369,7 +369,7 @@ def test_the_paper_columns_name_registered_policies():
     """A row matched to the paper by a name no policy has would silently lose its paper column."""
     from graspgf_drake.evaluation import paper
     from systems.policies import POLICIES
-    assert set(paper.PAPER_NAME) <= set(POLICIES) | {"ibs", "ilad"}  # IBS and ILAD are not built
+    assert set(paper.PAPER_NAME) <= set(POLICIES) | {"ibs"}  # IBS is not built
     assert {m.split(":")[0] for _, m, _ in paper.ACTION_MODULES} <= set(POLICIES)
 
 

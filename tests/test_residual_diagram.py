@@ -78,7 +78,7 @@ def test_registry_loads_a_residual_checkpoint_into_the_diagram(spec, tmp_path):
     obj, s = spec
     cfg = ResidualConfig()
     export_actor(make_sb3(cfg), cfg, tmp_path / "policy.pt")
-    assert {"residual", "ppo", "ppo_goal", "no_scale", "no_residual"} <= set(POLICIES)
+    assert {"residual", "ppo", "ppo_goal", "ilad", "no_scale", "no_residual"} <= set(POLICIES)
     pol = make_policy("residual", DEFAULT_PRIMITIVE, residual_checkpoint=tmp_path / "policy.pt")
     ep = _run(pol, obj, s, ticks=3)
     assert ep.gd.policy.primitive_system.calls == 3
