@@ -1,24 +1,24 @@
-"""Demonstrations for the ILAD baseline: the scripted closer's actions, their file, and the
-behaviour-cloning term PPO learns with.
+"""Demonstrations for the ILAD baseline: the scripted demonstrator's actions and their file (the
+behaviour-cloning term PPO learns with is :class:`graspgf_drake.residual.callbacks.DemoBC`).
 
 The paper's ILAD (Wu et al. 2023) generates sub-optimal grasping trajectories from the example grasps
 and learns from them by imitation and RL, with PPO's reward. Here the demonstrator is the scripted
-closer (:class:`graspgf_drake.task.scripted.CloseToJoints`, 71-75 % success in docs/results.md: a straight
-line to the target grasp's J* over the last ``close_steps`` ticks), drawn here from the measured joints
-rather than the PD targets, which the observation does not carry; recorded in the PPO baseline's own observation (no a^p, no J*: the demonstrator is privileged, the learner is
+closer (:class:`graspgf_drake.task.scripted.CloseToJoints`, 71-75 % success in docs/results.md: a
+straight line to the target grasp's J* over the last ``close_steps`` ticks), its line drawn from the
+measured joints rather than the PD targets, which the observation does not carry. It is recorded in
+the PPO baseline's own observation (no a^p, no J*: the demonstrator is privileged, the learner is
 not). Learning follows DAPG, which ILAD builds on: behaviour cloning first
 (``python -m graspgf_drake.residual.warm_start --ilad``), then PPO whose every update is followed by
-behaviour-cloning steps on the demonstrations weighted by ``weight * decay ** k`` at iteration k
-(:class:`graspgf_drake.residual.callbacks.DemoBC`; ``python -m graspgf_drake.residual.train --baseline ilad --demos ...``). Two
-simplifications, said here: the cloning term is a mean-squared error of the policy's mean (the warm
-start's loss, which leaves the exploration std alone) instead of DAPG's advantage-weighted
-log-likelihood, and it takes its own optimizer steps after PPO's instead of joining PPO's gradient.
+behaviour-cloning steps on the demonstrations weighted by ``weight * decay ** k`` at update k
+(``python -m graspgf_drake.residual.train --baseline ilad --demos ...``). Two simplifications, said
+here: the cloning term is a mean-squared error of the policy's mean (the warm start's loss, which
+leaves the exploration std alone) instead of DAPG's advantage-weighted log-likelihood, and it takes
+its own optimizer steps after PPO's instead of joining PPO's gradient.
 """
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +76,7 @@ def load_demos(path: Path, config) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"demonstrations {path}: format {version}, this code reads {DEMOS_FORMAT}")
     if saved.get("mode") != config.mode or obs.ndim != 2 or obs.shape[1] != config.obs_dim:
         raise ValueError(f"demonstrations {path}: states of a {saved.get('mode')!r} policy with "
-                         f"{obs.shape[1:] } entries; this run's {config.mode!r} policy reads {config.obs_dim}")
+                         f"{obs.shape[1] if obs.ndim == 2 else obs.shape} entries; this run's {config.mode!r} policy reads {config.obs_dim}")
     if action.shape != (len(obs), config.out_dim) or not len(obs):
         raise ValueError(f"demonstrations {path}: actions {action.shape} for {len(obs)} states, "
                          f"expected ({len(obs)}, {config.out_dim}) and at least one")
