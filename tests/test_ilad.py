@@ -158,7 +158,7 @@ def test_ilad_end_to_end_on_the_task_env(object_cache, tmp_path):
     assert summary["teacher"].startswith("scripted closer") and "val_gate_agreement" not in summary
     x, y = load_demos(bc_actor.parent / "demos.npz", ILAD)
     assert x.shape == (150, ILAD.obs_dim) and y.shape == (150, 18)
-    assert np.all(y[:, :][np.arange(150) % 50 < 25] == 0) and np.abs(y).max() > 0  # held open, then closing
+    assert np.all(y[np.arange(150) % 50 < 25] == 0) and np.abs(y).max() > 0  # held open, then closing
     out = tmp_path / "ilad"
     assert train(["--data", str(data), "--eval-data", str(data), "--cache-dir", str(object_cache), "--n-envs", "1",
                   "--eval-envs", "1", "--vec", "dummy", "--baseline", "ilad", "--init-actor", str(bc_actor),
