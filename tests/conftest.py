@@ -21,3 +21,21 @@ def quick_grasps(object_cache, tmp_path_factory):
     ds = dsio.load(out)
     assert len(ds) > 0, "the quick synthesis verified no grasp at all"
     return out
+
+
+@pytest.fixture(scope="session")
+def demo_grasp_file(object_cache, tmp_path_factory):
+    """One grasp of the demo object ``cylinder_002``: the generic power posture at a fixed wrist pose
+    (not verified), saved as a grasp file: the smallest real input of the env-level CLIs."""
+    import numpy as np
+
+    from graspgf_drake.grasps import dataset as dsio
+    from graspgf_drake.objects import ObjectLibrary
+    from graspgf_drake.task.scripted import power_grasp_posture
+
+    obj = ObjectLibrary(cache_dir=object_cache).get("cylinder_002")
+    ds = dsio.GraspDataset(joints=power_grasp_posture()[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                           object_names=np.array(["cylinder_002"]),
+                           object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]), clouds=obj.cloud[None])
+    return dsio.save(ds, tmp_path_factory.mktemp("demo_grasp") / "g.npz")

@@ -134,22 +134,14 @@ def test_train_cli_refuses_ilad_without_demonstrations(tmp_path, capsys):
 
 
 @pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no primitive checkpoint")
-def test_ilad_end_to_end_on_the_task_env(object_cache, tmp_path):
+def test_ilad_end_to_end_on_the_task_env(object_cache, demo_grasp_file, tmp_path):
     """One object, the real Drake task env: behaviour cloning of the scripted closer writes an ilad actor
     and its demonstrations; PPO with the cloning term runs two updates from that actor and logs them;
     the exported policy loads and acts in the task's observation."""
-    from graspgf_drake.grasps import dataset as dsio
-    from graspgf_drake.objects import ObjectLibrary
     from graspgf_drake.residual.train import main as train
     from graspgf_drake.residual.warm_start import main as warm_start
-    from graspgf_drake.task.scripted import power_grasp_posture
     from systems.residual_policy import ResidualPolicy
-    obj = ObjectLibrary(cache_dir=object_cache).get("cylinder_002")
-    ds = dsio.GraspDataset(joints=power_grasp_posture()[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
-                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
-                           object_names=np.array(["cylinder_002"]),
-                           object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]), clouds=obj.cloud[None])
-    data = dsio.save(ds, tmp_path / "g.npz")
+    data = demo_grasp_file
     bc_actor = tmp_path / "ilad_bc" / "policy.pt"
     common = ["--data", str(data), "--cache-dir", str(object_cache), "--n-envs", "1", "--vec", "dummy",
               "--network", "tiny", "--no-progress"]

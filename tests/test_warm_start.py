@@ -51,20 +51,12 @@ def test_fit_learns_a_gate_from_the_observation():
 
 
 @pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no primitive checkpoint")
-def test_warm_start_cli_writes_an_actor_the_policy_loads(object_cache, tmp_path, monkeypatch):
+def test_warm_start_cli_writes_an_actor_the_policy_loads(object_cache, demo_grasp_file, tmp_path, monkeypatch):
     """End to end on one object (dummy VecEnv, tiny network): teacher rollouts, the fit, an exported
     actor with its primitive beside it that ResidualPolicy loads, the summary with the settings."""
-    from graspgf_drake.grasps import dataset as dsio
-    from graspgf_drake.objects import ObjectLibrary
     from graspgf_drake.residual.warm_start import main
-    from graspgf_drake.task.scripted import power_grasp_posture
     from systems.residual_policy import ResidualPolicy, primitive_of
-    obj = ObjectLibrary(cache_dir=object_cache).get("cylinder_002")
-    ds = dsio.GraspDataset(joints=power_grasp_posture()[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
-                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
-                           object_names=np.array(["cylinder_002"]),
-                           object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]), clouds=obj.cloud[None])
-    data = dsio.save(ds, tmp_path / "g.npz")
+    data = demo_grasp_file
     out = tmp_path / "warm" / "policy.pt"
     common = ["--data", str(data), "--cache-dir", str(object_cache), "--n-envs", "1", "--vec", "dummy",
               "--network", "tiny", "--no-progress"]
