@@ -311,16 +311,16 @@ def main(argv=None) -> int:
     demos = None
     if config.mode == "ilad":
         from graspgf_drake.residual.demonstrations import load_demos
-        path = args.demos or (args.init_actor.with_name("demos.npz") if args.init_actor else None)
-        if path is None and state:
-            path = Path(state["args"].get("demos") or "")
-        if not path or not Path(path).is_file():
+        saved = state["args"].get("demos") if state else None  # a resumed run's own
+        path = args.demos or (args.init_actor.with_name("demos.npz") if args.init_actor else None) or (
+            Path(saved) if saved else None)
+        if path is None or not path.is_file():
             ap.error("--baseline ilad needs --demos (python -m graspgf_drake.residual.warm_start --ilad writes them)")
         try:
             demos = load_demos(path, config)
         except ValueError as e:
             ap.error(str(e))
-        args.demos = Path(path)
+        args.demos = path
         print(f"ilad: {len(demos[0])} demonstrated states from {path}")
     elif args.demos is not None:
         ap.error(f"--demos is for --baseline ilad; this run is {config.mode!r}")

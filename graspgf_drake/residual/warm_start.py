@@ -341,10 +341,10 @@ def main(argv=None) -> int:
     prim = out.parent / "primitive.pt"  # the a^p this actor imitates travels with it (primitive_of; ilad: unused)
     if args.checkpoint.resolve() != prim.resolve():
         shutil.copyfile(args.checkpoint, prim)
+    demos = save_demos(out.parent / "demos.npz", x, y, ep, ticks, successes, config) if args.ilad else None
+    (out.parent / "warm_start.json").write_text(json.dumps({**summary, **({"demos": str(demos)} if demos else {}),
+                                                           "argv": sys.argv[1:] if argv is None else argv}, indent=1))
     if args.ilad:
-        demos = save_demos(out.parent / "demos.npz", x, y, ep, ticks, successes, config)
-        (out.parent / "warm_start.json").write_text(json.dumps({**summary, "demos": str(demos),
-                                                               "argv": sys.argv[1:] if argv is None else argv}, indent=1))
         print(f"ILAD behaviour cloning: {len(successes)} scripted episodes ({np.mean(successes):.0%} success with "
               f"noise {args.noise}), {len(x)} samples in {t_collect:.0f} s; fit {t_fit:.0f} s: val MSE "
               f"{scores['val_mse']:.4f}; -> {out}, {demos}")
@@ -354,8 +354,6 @@ def main(argv=None) -> int:
     plot_gate({"warm start (validation episodes)": gate_profile(policy, x[val], ticks[val], config.horizon)},
               out.parent / "warm_start_gate.png", args.close_steps,
               title=f"warm start: gate agreement {scores['val_gate_agreement']:.1%} on validation episodes")
-    (out.parent / "warm_start.json").write_text(json.dumps({**summary, "argv": sys.argv[1:] if argv is None else argv},
-                                                           indent=1))
     print(f"warm start: {len(successes)} teacher episodes ({np.mean(successes):.0%} success with noise "
           f"{args.noise}), {len(x)} samples in {t_collect:.0f} s; fit {t_fit:.0f} s: val MSE {scores['val_mse']:.4f}, "
           f"gate agreement {scores['val_gate_agreement']:.1%} (train {scores['train_gate_agreement']:.1%}); -> {out}")
