@@ -3,6 +3,8 @@ resume, initialisation at the primitive, and the trained-policy path in the task
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -369,3 +371,31 @@ def test_drop_rows_after_sets_the_killed_segments_rows_aside(tmp_path):
         f.write("120,1200")  # torn by a kill
     assert drop_rows_after(path, 80) == 1 and path.read_text().splitlines()[-1] == "80,8000,0.3"
     assert side.read_text().splitlines()[-1] == "120,1200"
+
+
+def test_best_actor_keeps_the_best_evaluation_and_sets_a_killed_segments_aside(tmp_path):
+    """Replaced only by a strictly better held-out success; on resume a best from after the checkpoint
+    (the killed segment, run again) goes aside and the next evaluation sets a new one."""
+    import json
+
+    from graspgf_drake.residual.callbacks import BestActor
+    exported = []
+
+    def export(path):
+        exported.append(len(exported))
+        Path(path).write_text(str(exported[-1]))
+
+    best = BestActor(tmp_path, export)
+    assert best.update(0, 0, 2, 20) and best.update(10, 1000, 5, 20)
+    assert not best.update(20, 2000, 5, 20) and not best.update(30, 3000, 1, 20)  # a tie keeps the earlier
+    assert (tmp_path / "best_policy.pt").read_text() == "1" and not list(tmp_path.glob("*.tmp*"))
+    assert json.loads((tmp_path / "best.json").read_text()) == {"iteration": 10, "timesteps": 1000, "successes": 5,
+                                                                 "episodes": 20, "success": 0.25}
+    kept = BestActor(tmp_path, export, resume_iteration=12)  # resumed after the best's iteration: it stands
+    assert not kept.update(20, 2000, 4, 20) and kept.update(20, 2000, 6, 20)
+    assert (tmp_path / "best_policy.pt").read_text() == "2"
+    fresh = BestActor(tmp_path, export, resume_iteration=15)  # the best (iteration 20) came after it
+    assert not (tmp_path / "best.json").exists()
+    assert json.loads((tmp_path / "best.discarded_after_15.json").read_text())["iteration"] == 20
+    assert (tmp_path / "best_policy.discarded_after_15.pt").read_text() == "2"
+    assert fresh.update(20, 2000, 1, 20) and (tmp_path / "best_policy.pt").read_text() == "3"

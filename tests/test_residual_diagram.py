@@ -150,8 +150,10 @@ def test_vec_env_on_the_task_env(spec, mode):
 
 def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     """The trainer end to end on one env (dummy VecEnv): one PPO iteration, a checkpoint, a resumed
-    second iteration continuing the counters, and the exported actor loads into ResidualPolicy."""
+    second iteration continuing the counters, and the exported actor (and the best evaluated one) loads
+    into ResidualPolicy."""
     import csv
+    import json
 
     from graspgf_drake.residual.train import main
     obj, s = spec
@@ -163,8 +165,11 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     out = tmp_path / "run"
     common = ["--data", str(data), "--out", str(out), "--cache-dir", str(object_cache), "--n-envs", "1",
               "--vec", "dummy", "--network", "tiny", "--eval-every", "0", "--no-progress", "--holdout-objects", "0"]
-    assert main(common + ["--total-steps", "50", "--eval-data", str(data)]) == 0  # not repeated on resume
+    assert main(common + ["--total-steps", "50", "--eval-data", str(data), "--eval-every", "1", "--eval-episodes", "1"]) == 0
     assert (out / "last.zip").exists() and (out / "last.state.pt").exists() and (out / "success.png").exists()
+    best = json.loads((out / "best.json").read_text())  # the evaluations at iterations 0 and 1: the better
+    assert best["iteration"] in (0, 1) and best["episodes"] == 1
+    assert ResidualPolicy.from_checkpoint(out / "best_policy.pt").config.network.points == 64
     # a killed segment: it logged iteration 2 after the checkpoint of iteration 1, then died
     with open(out / "progress.csv", newline="") as f:
         header, first = list(csv.reader(f))
@@ -174,7 +179,6 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     assert main(common + ["--total-steps", "100", "--resume"]) == 0
     rows = list(csv.DictReader(open(out / "progress.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
-    import json
     assert json.loads((out / "run_resume_1.json").read_text())["eval_data"] == str(data)  # the run's own
     assert rows[0] == dict(zip(header, first))  # the kept row untouched, the killed one set aside:
     assert list(csv.reader(open(out / "progress.discarded_after_1.csv"))) == [header, killed]

@@ -1,10 +1,11 @@
 """Stable-Baselines3 callbacks of the residual training: KL-adaptive learning rate, wall-time split
-(env vs learner), progress bar, CSV log, periodic checkpoints with RNG state, held-out evaluation, and
-ILAD's behaviour-cloning steps on demonstrations."""
+(env vs learner), progress bar, CSV log, periodic checkpoints with RNG state, held-out evaluation, the
+best held-out actor, and ILAD's behaviour-cloning steps on demonstrations."""
 
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
 import random
@@ -187,6 +188,44 @@ def drop_rows_after(csv_path: Path, iteration: int) -> int:
         csv.writer(f).writerows([header] + keep)
     os.replace(tmp, csv_path)
     return len(gone)
+
+
+class BestActor:
+    """The actor of the best held-out evaluation so far: ``OUT/best_policy.pt`` (exported like policy.pt)
+    with ``OUT/best.json`` (iteration, agent steps, successes / episodes), replaced only when an
+    evaluation beats it (a tie keeps the earlier actor). A run's curve can peak before its end (ILAD's
+    held-out success peaked at 30-60k of 100k steps as its cloning weight faded), and this keeps that
+    actor. Choose it on a validation split (the held-out objects of ``--data``), not on the split you
+    report: the maximum of noisy scores on the test split overstates the chosen actor's success."""
+
+    def __init__(self, out: Path, export, resume_iteration: int | None = None):
+        out = Path(out)
+        self.policy_path, self.json_path = out / "best_policy.pt", out / "best.json"
+        self.export = export  # export(path): writes the current actor
+        self.best = None
+        if resume_iteration is not None and self.json_path.exists():
+            record = json.loads(self.json_path.read_text())
+            if record["iteration"] <= resume_iteration:
+                self.best = record
+            else:  # from the killed segment, which is run again: set aside with its rows
+                for path in (self.json_path, self.policy_path):
+                    if path.exists():
+                        os.replace(path, path.with_name(f"{path.stem}.discarded_after_{resume_iteration}{path.suffix}"))
+
+    def update(self, iteration: int, timesteps: int, successes: int, episodes: int) -> bool:
+        """Export the current actor if its held-out success beats the best; True when it did."""
+        success = successes / max(episodes, 1)
+        if self.best is not None and success <= self.best["success"]:
+            return False
+        tmp = self.policy_path.with_name(self.policy_path.stem + ".tmp.pt")
+        self.export(tmp)
+        os.replace(tmp, self.policy_path)
+        self.best = {"iteration": int(iteration), "timesteps": int(timesteps), "successes": int(successes),
+                     "episodes": int(episodes), "success": success}
+        tmp = self.json_path.with_name(self.json_path.name + ".tmp")
+        tmp.write_text(json.dumps(self.best, indent=1))
+        os.replace(tmp, self.json_path)
+        return True
 
 
 class TrainingMonitor(BaseCallback):

@@ -25,7 +25,9 @@ deterministic policy, the same episodes every ``--eval-every`` iterations. Outpu
 per iteration: success, time split env / learner / other, lr, KL, ...), eval.csv, success.png,
 last.zip + last.state.pt (checkpoint: weights, optimizer, lr, RNG states; every
 ``--checkpoint-every`` iterations and at the end), policy.pt (the policy alone, for
-systems.residual_policy). A run killed at any point continues with ``--resume``.
+systems.residual_policy), best_policy.pt + best.json (the actor of the best held-out evaluation: pick it
+on held-out objects of ``--data``, not on the split you report). A run killed at any point continues
+with ``--resume``.
 """
 
 from __future__ import annotations
@@ -247,7 +249,7 @@ def main(argv=None) -> int:
     from stable_baselines3.common.vec_env import VecMonitor
 
     from graspgf_drake.grasps import dataset as dsio
-    from graspgf_drake.residual.callbacks import (ConstantLR, CriticWarmup, KLAdaptiveLR, LearnerThreads,
+    from graspgf_drake.residual.callbacks import (BestActor, ConstantLR, CriticWarmup, KLAdaptiveLR, LearnerThreads,
                                                   TrainingMonitor, actor_reads_encoder, set_rng_state)
     from graspgf_drake.residual.config import ResidualConfig
     from graspgf_drake.evaluation.stats import wilson_interval
@@ -350,6 +352,7 @@ def main(argv=None) -> int:
                   "a fresh critic and optimizer")
     kl = KLAdaptiveLR(target=args.kl_target, hold_until=args.critic_warmup)
     eval_csv = out / "eval.csv"
+    best = BestActor(out, lambda path: export_policy(model, config, path), resume_iteration=it0 if state else None)
 
     def evaluate(iteration: int) -> None:
         res = evaluate_policy(model, eval_env, args.eval_episodes, seed=args.seed + 555)  # same episodes each time
@@ -361,6 +364,8 @@ def main(argv=None) -> int:
                 f.write("iteration,timesteps,split,episodes,successes,success,ci_lo,ci_hi,mean_rise\n")
             f.write(f"{iteration},{model.num_timesteps},heldout,{n},{k},{k / max(n, 1):.3f},{lo:.3f},{hi:.3f},"
                     f"{np.mean([r['lift_height'] for r in res]):.4f}\n")
+        if best.update(iteration, model.num_timesteps, k, n) and iteration:
+            print(f"held-out {k} / {n} at iteration {iteration}: the best so far -> {best.policy_path}")
         plot_curves(out, title=f"{config.mode} ({args.network})")
 
     def state_extra() -> dict:
