@@ -17,14 +17,14 @@ PRIMITIVE_CHECKPOINT = CHECKPOINTS_DIR / "graspgf_primitive_1592.pt"
 #: deploy). ``residual``, GraspGF's full method, is the one docs/results.md reports: warm-started at the
 #: time-gated primitive, then 100k PPO steps at the accurate 1/960 s plant step
 #: (checkpoints/residual_960_warm/MANIFEST.md); ``ppo`` is PPO from scratch at the same step and budget
-#: (checkpoints/residual_960_ppo/MANIFEST.md). ``no_residual`` (w/o a^r) and ``ilad`` are 100k-step runs in
-#: the 1/120 s RL configuration whose outcomes match the accurate step (scenarios/floating_wrist_rl_120_nrt.yaml,
-#: their MANIFEST.md); PPO(Goal) and ``no_scale`` are the older 100k-step set learned in the 1/240 s
-#: configuration on the 508-grasp primitive (checkpoints/residual/MANIFEST.md).
+#: (checkpoints/residual_960_ppo/MANIFEST.md). ``ppo_goal`` (PPO(Goal)), ``no_scale`` (w/o a^s),
+#: ``no_residual`` (w/o a^r) and ``ilad`` are 100k-step runs in the 1/120 s RL configuration whose a^p and
+#: scripted outcomes match the accurate step (scenarios/floating_wrist_rl_120_nrt.yaml, their MANIFEST.md);
+#: the older 1/240 s set on the 508-grasp primitive stays in checkpoints/residual/ (its MANIFEST.md).
 LEARNED_CHECKPOINTS = {
     "residual": CHECKPOINTS_DIR / "residual_960_warm" / "policy.pt",
     "ppo": CHECKPOINTS_DIR / "residual_960_ppo" / "policy.pt",
-    "ppo_goal": CHECKPOINTS_DIR / "residual" / "ppo_goal.pt",
+    "ppo_goal": CHECKPOINTS_DIR / "residual_120_ppo_goal" / "policy.pt",
     "no_scale": CHECKPOINTS_DIR / "residual" / "no_scale.pt",
     "no_residual": CHECKPOINTS_DIR / "residual_120_no_residual" / "policy.pt",
     "ilad": CHECKPOINTS_DIR / "residual_120_ilad" / "policy.pt",
