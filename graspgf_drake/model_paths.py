@@ -25,7 +25,7 @@ LEARNED_CHECKPOINTS = {
     "residual": CHECKPOINTS_DIR / "residual_960_warm" / "policy.pt",
     "ppo": CHECKPOINTS_DIR / "residual_960_ppo" / "policy.pt",
     "ppo_goal": CHECKPOINTS_DIR / "residual_120_ppo_goal" / "policy.pt",
-    "no_scale": CHECKPOINTS_DIR / "residual" / "no_scale.pt",
+    "no_scale": CHECKPOINTS_DIR / "residual_120_no_scale" / "policy.pt",
     "no_residual": CHECKPOINTS_DIR / "residual_120_no_residual" / "policy.pt",
     "ilad": CHECKPOINTS_DIR / "residual_120_ilad" / "policy.pt",
 }
