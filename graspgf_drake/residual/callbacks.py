@@ -17,6 +17,8 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from graspgf_drake.atomic_file import atomic_write_text
+
 
 class ConstantLR:
     """A picklable constant schedule (SB3 calls ``lr_schedule(progress_remaining)``)."""
@@ -152,15 +154,16 @@ def save_checkpoint(model, path: Path, extra: dict) -> None:
     os.replace(str(tmp) + ".state.pt", str(path) + ".state.pt")
 
 
-def discarded_rows_path(csv_path: Path, iteration: int) -> Path:
-    """Where :func:`drop_rows_after` puts the rows it sets aside: ``<name>.discarded_after_<iteration>.csv``."""
-    csv_path = Path(csv_path)
-    return csv_path.with_name(f"{csv_path.stem}.discarded_after_{iteration}.csv")
+def discarded_path(path: Path, iteration: int) -> Path:
+    """Where a run resumed at ``iteration`` sets aside what the killed segment wrote after that checkpoint
+    (:func:`drop_rows_after`'s rows, :class:`BestActor`'s files): ``<stem>.discarded_after_<iteration><suffix>``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.discarded_after_{iteration}{path.suffix}")
 
 
 def drop_rows_after(csv_path: Path, iteration: int) -> int:
     """Before a resumed run appends to ``csv_path`` (progress.csv, eval.csv): move the rows of
-    iterations after ``iteration`` (the checkpoint it resumes from) to :func:`discarded_rows_path`.
+    iterations after ``iteration`` (the checkpoint it resumes from) to :func:`discarded_path`.
     Those iterations belong to the killed segment and are run again, so left in place they would
     appear twice; so does a row torn by the kill. Returns the number of rows moved; the file is
     rewritten atomically."""
@@ -178,7 +181,7 @@ def drop_rows_after(csv_path: Path, iteration: int) -> int:
         (keep if whole and int(r[col]) <= iteration else gone).append(r)
     if not gone:
         return 0
-    with open(discarded_rows_path(csv_path, iteration), "a", newline="") as f:
+    with open(discarded_path(csv_path, iteration), "a", newline="") as f:
         w = csv.writer(f)
         if f.tell() == 0:
             w.writerow(header)
@@ -201,7 +204,7 @@ class BestActor:
     def __init__(self, out: Path, export, resume_iteration: int | None = None):
         out = Path(out)
         self.policy_path, self.json_path = out / "best_policy.pt", out / "best.json"
-        self.export = export  # export(path): writes the current actor
+        self.export = export  # export(path): writes the current actor atomically (sb3_policy.export_actor)
         self.best = None
         if resume_iteration is not None and self.json_path.exists():
             record = json.loads(self.json_path.read_text())
@@ -210,21 +213,17 @@ class BestActor:
             else:  # from the killed segment, which is run again: set aside with its rows
                 for path in (self.json_path, self.policy_path):
                     if path.exists():
-                        os.replace(path, path.with_name(f"{path.stem}.discarded_after_{resume_iteration}{path.suffix}"))
+                        os.replace(path, discarded_path(path, resume_iteration))
 
     def update(self, iteration: int, timesteps: int, successes: int, episodes: int) -> bool:
         """Export the current actor if its held-out success beats the best; True when it did."""
         success = successes / max(episodes, 1)
         if self.best is not None and success <= self.best["success"]:
             return False
-        tmp = self.policy_path.with_name(self.policy_path.stem + ".tmp.pt")
-        self.export(tmp)
-        os.replace(tmp, self.policy_path)
+        self.export(self.policy_path)
         self.best = {"iteration": int(iteration), "timesteps": int(timesteps), "successes": int(successes),
                      "episodes": int(episodes), "success": success}
-        tmp = self.json_path.with_name(self.json_path.name + ".tmp")
-        tmp.write_text(json.dumps(self.best, indent=1))
-        os.replace(tmp, self.json_path)
+        atomic_write_text(self.json_path, json.dumps(self.best, indent=1))
         return True
 
 

@@ -300,11 +300,11 @@ def main(argv=None) -> int:
         train_names = train_names[:args.objects]
     it0 = state["iteration"] if state else 0
     if state:  # the killed segment's iterations after the checkpoint run again: their old rows go aside
-        from graspgf_drake.residual.callbacks import discarded_rows_path, drop_rows_after
+        from graspgf_drake.residual.callbacks import discarded_path, drop_rows_after
         for name in ("progress.csv", "eval.csv"):
             if n := drop_rows_after(out / name, it0):
                 print(f"resume at iteration {it0}: {n} later row(s) of {name} moved to "
-                      f"{discarded_rows_path(out / name, it0).name} (those iterations run again)")
+                      f"{discarded_path(out / name, it0).name} (those iterations run again)")
     seed = args.seed + 7919 * it0  # a resumed run draws new episodes, reproducibly
     in_workers = config.uses_primitive and args.primitive_in == "workers"
     primitive = load_primitive(args.checkpoint) if config.uses_primitive and not in_workers else None
