@@ -23,15 +23,19 @@ OBJ = "cylinder_002"  # the demo object
 pytestmark = pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no primitive checkpoint")
 
 
+def _one_grasp(obj, joints) -> dsio.GraspDataset:
+    """A one-grasp dataset on ``obj``: ``joints`` at a fixed wrist pose beside the object at rest."""
+    return dsio.GraspDataset(joints=np.asarray(joints)[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
+                             wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
+                             object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
+                             clouds=obj.cloud[None])
+
+
 @pytest.fixture(scope="module")
 def spec(object_cache):
     lib = ObjectLibrary(cache_dir=object_cache)
     obj = lib.get(OBJ)
-    q = np.array([0.5, 0.5, -0.5, 0.5])
-    ds = dsio.GraspDataset(joints=power_grasp_posture()[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
-                           wrist_quat=q[None], object_index=np.zeros(1, np.int64), object_names=np.array([OBJ]),
-                           object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]), clouds=obj.cloud[None])
-    _, _, s = EpisodeSampler(ds, {OBJ: obj}).sample(np.random.default_rng(0), OBJ)
+    _, _, s = EpisodeSampler(_one_grasp(obj, power_grasp_posture()), {OBJ: obj}).sample(np.random.default_rng(0), OBJ)
     return obj, s
 
 
@@ -116,10 +120,7 @@ def test_vec_env_on_the_task_env(spec, mode):
     from graspgf_drake.residual.vec_env import ResidualVecEnv
     from systems.grasp_env import GraspEnv
     obj, s = spec
-    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
-                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
-                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
-                           clouds=obj.cloud[None])
+    ds = _one_grasp(obj, s.goal_joints)
     cfg = ResidualConfig(mode=mode, network=NETWORKS["tiny"])
     prim = ResidualPolicy.at_initialisation(ResidualConfig()).primitive if cfg.uses_primitive else None
     venv = DummyVecEnv([lambda: TaskInfoWrapper(GraspEnv(ds, {OBJ: obj}), fingertip_distance=mode == "ppo")])
@@ -157,10 +158,7 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
 
     from graspgf_drake.residual.train import main
     obj, s = spec
-    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
-                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
-                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
-                           clouds=obj.cloud[None])
+    ds = _one_grasp(obj, s.goal_joints)
     data = dsio.save(ds, tmp_path / "g.npz")
     out = tmp_path / "run"
     common = ["--data", str(data), "--out", str(out), "--cache-dir", str(object_cache), "--n-envs", "1",
@@ -216,10 +214,7 @@ def test_primitive_in_workers_matches_the_batched_one(spec):
     from graspgf_drake.residual.vec_env import ResidualVecEnv
     from systems.grasp_env import GraspEnv
     obj, s = spec
-    ds = dsio.GraspDataset(joints=s.goal_joints[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
-                           wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
-                           object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
-                           clouds=obj.cloud[None])
+    ds = _one_grasp(obj, s.goal_joints)
     cfg = ResidualConfig(network=NETWORKS["tiny"])
     main_env = ResidualVecEnv(DummyVecEnv([lambda: GraspEnv(ds, {OBJ: obj})]), cfg,
                               ResidualPolicy.at_initialisation(ResidualConfig()).primitive)
