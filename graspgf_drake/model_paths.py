@@ -14,18 +14,18 @@ CHECKPOINTS_DIR = REPO_ROOT / "checkpoints"
 PRIMITIVE_CHECKPOINT = CHECKPOINTS_DIR / "graspgf_primitive_1592.pt"
 
 #: the committed policy each learned method runs by default (``--policy NAME`` of simulate, evaluate and
-#: deploy). ``residual``, GraspGF's full method, is the one docs/results.md reports: warm-started at the
-#: time-gated primitive, then 100k PPO steps at the accurate 1/960 s plant step
-#: (checkpoints/residual_960_warm/MANIFEST.md); ``ppo`` is PPO from scratch at the same step and budget
-#: (checkpoints/residual_960_ppo/MANIFEST.md). ``ppo_goal`` (PPO(Goal)), ``no_scale`` (w/o a^s),
-#: ``no_residual`` (w/o a^r) and ``ilad`` are 100k-step runs in the 1/120 s RL configuration whose a^p and
-#: scripted outcomes match the accurate step (scenarios/floating_wrist_rl_120_nrt.yaml, their MANIFEST.md);
-#: the older 1/240 s set on the 508-grasp primitive stays in checkpoints/residual/ (its MANIFEST.md).
+#: deploy), each the row docs/results.md reports. Every one learned for 100k agent steps in the 1/120 s RL
+#: configuration whose a^p and scripted outcomes match the accurate step (scenarios/floating_wrist_rl_120_nrt.yaml),
+#: the same data, seed and update size, each checkpoint's MANIFEST.md saying how: ``residual`` (GraspGF's full
+#: method, warm-started at the time-gated primitive), ``ppo`` (PPO from scratch), ``ppo_goal`` (PPO(Goal)),
+#: ``no_scale`` (w/o a^s), ``no_residual`` (w/o a^r) and ``ilad`` (cloning decay 0.98). The same two methods
+#: learned at the accurate 1/960 s step stay in checkpoints/residual_960_warm and residual_960_ppo; the older
+#: 1/240 s set on the 508-grasp primitive in checkpoints/residual/ (their MANIFEST.md).
 LEARNED_CHECKPOINTS = {
-    "residual": CHECKPOINTS_DIR / "residual_960_warm" / "policy.pt",
-    "ppo": CHECKPOINTS_DIR / "residual_960_ppo" / "policy.pt",
+    "residual": CHECKPOINTS_DIR / "residual_120_warm" / "policy.pt",
+    "ppo": CHECKPOINTS_DIR / "residual_120_ppo" / "policy.pt",
     "ppo_goal": CHECKPOINTS_DIR / "residual_120_ppo_goal" / "policy.pt",
     "no_scale": CHECKPOINTS_DIR / "residual_120_no_scale" / "policy.pt",
     "no_residual": CHECKPOINTS_DIR / "residual_120_no_residual" / "policy.pt",
-    "ilad": CHECKPOINTS_DIR / "residual_120_ilad" / "policy.pt",
+    "ilad": CHECKPOINTS_DIR / "residual_120_ilad_decay098" / "policy.pt",
 }
