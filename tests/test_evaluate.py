@@ -380,3 +380,8 @@ def test_training_curves_plot_success_rates_not_counts(tmp_path):
     log.write_text("iteration,timesteps,split,episodes,successes,success\n0,0,heldout,20,8,0.4\n40,4000,heldout,20,3,0.15\n")
     x, cols = read_training_log(log)
     assert x == "timesteps" and _curve_columns(cols) == ["success"]
+    # progress.csv: the per-iteration rate and its rolling mean: only the rolling one is drawn
+    log = tmp_path / "progress.csv"
+    log.write_text("iteration,timesteps,episodes,success,success_recent\n1,1000,20,0.1,0.1\n2,2000,20,0.5,0.3\n")
+    x, cols = read_training_log(log)
+    assert x == "timesteps" and _curve_columns(cols) == ["success_recent"]

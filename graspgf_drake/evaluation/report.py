@@ -97,6 +97,9 @@ def _curve_columns(cols: dict) -> list[str]:
         v = v[np.isfinite(v)]
         return v.size > 0 and v.min() >= 0 and v.max() <= 1
     succ = [c for c in cols if "success" in c.lower() and is_rate(c)]
+    smooth = [c for c in succ if any(k in c.lower() for k in ("recent", "rolling", "mean"))]
+    if smooth:  # the trainer's progress.csv: the per-iteration rate of 20 episodes is noise beside its rolling one
+        return smooth
     if succ:
         return succ
     for c in ("rollout/ep_rew_mean", "ep_rew_mean", "reward"):
@@ -175,13 +178,19 @@ def _figures(cs: dict, intents: dict, out: Path, training_logs: dict[str, Path])
         fig.savefig(figs["noise"], dpi=110)
         plt.close(fig)
     if training_logs:
-        fig, ax = plt.subplots(figsize=(5.5, 3.4))
-        for label, path in training_logs.items():
+        fig, ax = plt.subplots(figsize=(6.5, 3.6))
+        colours = plt.get_cmap("tab10").colors  # one colour per method, its columns told apart by line style
+        drawn: set[str] = set()
+        for i, (label, path) in enumerate(training_logs.items()):
             x, cols = read_training_log(path)
-            for c in _curve_columns(cols):
+            curves = _curve_columns(cols)
+            drawn.update(curves)
+            for c, style in zip(curves, ("-", "--", ":", "-.") * len(curves)):
                 ok = np.isfinite(cols[c]) & np.isfinite(cols[x])
-                ax.plot(cols[x][ok], cols[c][ok], label=f"{label}: {c}")
+                ax.plot(cols[x][ok], cols[c][ok], style, color=colours[i % len(colours)],
+                        label=label if len(curves) == 1 else f"{label}: {c}")
         ax.set_xlabel("agent steps" if "step" in x else x)
+        ax.set_ylabel(" / ".join(sorted(drawn)), fontsize=8)
         ax.legend(fontsize=7)
         ax.set_title("Training curves", fontsize=9)
         fig.tight_layout()
