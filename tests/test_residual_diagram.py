@@ -23,19 +23,11 @@ OBJ = "cylinder_002"  # the demo object
 pytestmark = pytest.mark.skipif(not Path(DEFAULT_PRIMITIVE).exists(), reason="no primitive checkpoint")
 
 
-def _one_grasp(obj, joints) -> dsio.GraspDataset:
-    """A one-grasp dataset on ``obj``: ``joints`` at a fixed wrist pose beside the object at rest."""
-    return dsio.GraspDataset(joints=np.asarray(joints)[None], wrist_pos=np.array([[-0.08, -0.05, 0.0]]),
-                             wrist_quat=np.array([[0.5, 0.5, -0.5, 0.5]]), object_index=np.zeros(1, np.int64),
-                             object_names=np.array([OBJ]), object_pose=np.array([[0, 0, obj.rest_height, 1, 0, 0, 0]]),
-                             clouds=obj.cloud[None])
-
-
 @pytest.fixture(scope="module")
-def spec(object_cache):
+def spec(object_cache, one_grasp):
     lib = ObjectLibrary(cache_dir=object_cache)
     obj = lib.get(OBJ)
-    _, _, s = EpisodeSampler(_one_grasp(obj, power_grasp_posture()), {OBJ: obj}).sample(np.random.default_rng(0), OBJ)
+    _, _, s = EpisodeSampler(one_grasp(obj, power_grasp_posture()), {OBJ: obj}).sample(np.random.default_rng(0), OBJ)
     return obj, s
 
 
@@ -110,7 +102,7 @@ def test_every_learned_policy_has_its_committed_checkpoint():
 
 
 @pytest.mark.parametrize("mode", ["full", "ppo", "ppo_goal"])
-def test_vec_env_on_the_task_env(spec, mode):
+def test_vec_env_on_the_task_env(spec, one_grasp, mode):
     """The residual VecEnv over the real GraspEnv: the baselines' info (fingertip distance) and the
     goal input, r_sim from the real joints, a^p batched from the checkpoint."""
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -120,7 +112,7 @@ def test_vec_env_on_the_task_env(spec, mode):
     from graspgf_drake.residual.vec_env import ResidualVecEnv
     from systems.grasp_env import GraspEnv
     obj, s = spec
-    ds = _one_grasp(obj, s.goal_joints)
+    ds = one_grasp(obj, s.goal_joints)
     cfg = ResidualConfig(mode=mode, network=NETWORKS["tiny"])
     prim = ResidualPolicy.at_initialisation(ResidualConfig()).primitive if cfg.uses_primitive else None
     venv = DummyVecEnv([lambda: TaskInfoWrapper(GraspEnv(ds, {OBJ: obj}), fingertip_distance=mode == "ppo")])
@@ -149,7 +141,7 @@ def test_vec_env_on_the_task_env(spec, mode):
         assert np.abs(qs[5] - qs[0]).max() > 1e-3  # the joints did move along the composed action
 
 
-def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
+def test_train_cli_runs_and_resumes(spec, one_grasp, object_cache, tmp_path):
     """The trainer end to end on one env (dummy VecEnv): one PPO iteration, a checkpoint, a resumed
     second iteration continuing the counters, and the exported actor (and the best evaluated one) loads
     into ResidualPolicy."""
@@ -158,7 +150,7 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
 
     from graspgf_drake.residual.train import main
     obj, s = spec
-    ds = _one_grasp(obj, s.goal_joints)
+    ds = one_grasp(obj, s.goal_joints)
     data = dsio.save(ds, tmp_path / "g.npz")
     out = tmp_path / "run"
     common = ["--data", str(data), "--out", str(out), "--cache-dir", str(object_cache), "--n-envs", "1",
@@ -206,7 +198,7 @@ def test_train_cli_runs_and_resumes(spec, object_cache, tmp_path):
     assert run["init_actor"]["num_timesteps"] == 100 and run["primitive"] == str(out / "primitive.pt")
 
 
-def test_primitive_in_workers_matches_the_batched_one(spec):
+def test_primitive_in_workers_matches_the_batched_one(spec, one_grasp):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from graspgf_drake.residual.config import NETWORKS
@@ -214,7 +206,7 @@ def test_primitive_in_workers_matches_the_batched_one(spec):
     from graspgf_drake.residual.vec_env import ResidualVecEnv
     from systems.grasp_env import GraspEnv
     obj, s = spec
-    ds = _one_grasp(obj, s.goal_joints)
+    ds = one_grasp(obj, s.goal_joints)
     cfg = ResidualConfig(network=NETWORKS["tiny"])
     main_env = ResidualVecEnv(DummyVecEnv([lambda: GraspEnv(ds, {OBJ: obj})]), cfg,
                               ResidualPolicy.at_initialisation(ResidualConfig()).primitive)
