@@ -385,3 +385,7 @@ def test_training_curves_plot_success_rates_not_counts(tmp_path):
     log.write_text("iteration,timesteps,episodes,success,success_recent\n1,1000,20,0.1,0.1\n2,2000,20,0.5,0.3\n")
     x, cols = read_training_log(log)
     assert x == "timesteps" and _curve_columns(cols) == ["success_recent"]
+    # the axis says what the column holds; an unknown column keeps its name
+    from graspgf_drake.evaluation.report import _curve_axis_label
+    assert _curve_axis_label(["success_recent"]) == "training-rollout success, last 50 episodes"
+    assert _curve_axis_label(["success_recent", "my_metric"]) == "my_metric / training-rollout success, last 50 episodes"

@@ -91,6 +91,22 @@ def read_training_log(path: Path) -> tuple[str, dict[str, np.ndarray]]:
     return x, cols
 
 
+# what a training log's column holds, for the axis label (the column's own name where it is not listed)
+CURVE_LABELS = {
+    "success_recent": "training-rollout success, last 50 episodes",
+    "success": "success rate",
+    "rollout/ep_rew_mean": "mean episode reward",
+    "ep_rew_mean": "mean episode reward",
+    "ep_reward": "mean episode reward",
+    "reward": "episode reward",
+}
+
+
+def _curve_axis_label(columns) -> str:
+    """The y label of the training-curves figure: what the drawn columns hold, not their names."""
+    return " / ".join(sorted({CURVE_LABELS.get(c, c) for c in columns}))
+
+
 def _curve_columns(cols: dict) -> list[str]:
     def is_rate(c):  # success rates, not counts (eval.csv has both "successes" and "success")
         v = np.asarray(cols[c], float)
@@ -190,7 +206,7 @@ def _figures(cs: dict, intents: dict, out: Path, training_logs: dict[str, Path])
                 ax.plot(cols[x][ok], cols[c][ok], style, color=colours[i % len(colours)],
                         label=label if len(curves) == 1 else f"{label}: {c}")
         ax.set_xlabel("agent steps" if "step" in x else x)
-        ax.set_ylabel(" / ".join(sorted(drawn)), fontsize=8)
+        ax.set_ylabel(_curve_axis_label(drawn), fontsize=8)
         ax.legend(fontsize=7)
         ax.set_title("Training curves", fontsize=9)
         fig.tight_layout()
