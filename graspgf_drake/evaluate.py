@@ -90,9 +90,11 @@ class EpisodeRunner:
     """Runs episodes by key; keeps up to ``max_cached`` Diagrams, one per (method, object)."""
 
     def __init__(self, datasets: dict, scenario_path, cache_dir: str, checkpoints: dict, close_steps: int,
-                 library: dict | None = None, max_cached: int = 6):
+                 library: dict | None = None, max_cached: int = 6, checkpoint_sha256: dict | None = None):
         """``library``: ObjectLibrary arguments (``ObjectLibrary.config()``: folders, units, scale), so the
-        workers resolve object names as the parent did; default the standard library in ``cache_dir``."""
+        workers resolve object names as the parent did; default the standard library in ``cache_dir``.
+        ``checkpoint_sha256``: policy -> its checkpoint's sha256, written into each of its episode records so
+        an episode names the weights that made it even after ``--replace`` moves it aside."""
         from graspgf_drake.objects import ObjectLibrary
         from graspgf_drake.scenario import load_scenario
 
@@ -100,6 +102,7 @@ class EpisodeRunner:
         self.lib = ObjectLibrary(**library) if library else ObjectLibrary(cache_dir=cache_dir)
         self.datasets = datasets
         self.checkpoints = checkpoints
+        self.checkpoint_sha256 = dict(checkpoint_sha256 or {})
         self.close_steps = close_steps
         self.samplers: dict[str, RoundSampler] = {}
         self._episodes: OrderedDict = OrderedDict()
@@ -148,6 +151,8 @@ class EpisodeRunner:
         method = Method.parse(key.method)
         rec = {"method": key.method, "split": key.split, "seed": key.seed, "object": key.object, "round": key.round,
                "policy": method.policy, "collision": method.collision, "noise": method.noise}
+        if method.policy in self.checkpoint_sha256:
+            rec["checkpoint_sha256"] = self.checkpoint_sha256[method.policy]
         t0 = time.perf_counter()
         try:
             grasp, spec = self.spec(key)
@@ -771,7 +776,7 @@ def _main(args, argv) -> int:
                     raise EvalError(f"{out}: its results were made with another {'grasp file' if what == 'grasps' else 'checkpoint'} "
                                     f"for {k} (sha256 {old[what][k][1][:12]}, now {d[:12]}); use another --out or delete {out}")
     for pol, (was_path, was_sha) in replacing.items():  # every check passed: the old episodes move aside
-        n = move_policy_records(out / "episodes.jsonl", pol, out / "episodes.replaced.jsonl")
+        n = move_policy_records(out / "episodes.jsonl", pol, out / "episodes.replaced.jsonl", checkpoint_sha256=was_sha)
         old["checkpoints"].pop(pol)
         atomic_write_text(meta_path, json.dumps(old, indent=1))
         print(f"--replace {pol}: its {n} episode(s) with {was_path} (sha256 {was_sha[:12]}) moved to "
@@ -792,7 +797,7 @@ def _main(args, argv) -> int:
     keys = plan(methods, objects, args.seeds, args.rounds)
     init = {"datasets": datasets, "scenario_path": args.scenario, "cache_dir": str(args.cache_dir),
             "library": lib.config(), "checkpoints": {p: str(v) for p, v in checkpoints.items()},
-            "close_steps": args.close_steps}
+            "checkpoint_sha256": {p: d for p, (_, d) in ck_meta.items()}, "close_steps": args.close_steps}
     with ResultStore(out / "episodes.jsonl") as store:
         if store.torn_bytes:
             print(f"{out / 'episodes.jsonl'}: cut off a torn last line ({store.torn_bytes} bytes) of a killed run",

@@ -85,3 +85,46 @@ def test_method_names_with_a_colon(tmp_path, capsys):
     assert "| s | 1 | 100.0 %" in capsys.readouterr().out
     assert main([f"{run}:nocoll", f"{run}:primitive"]) == 2
     assert "no episodes of method 'nocoll'" in capsys.readouterr().err
+
+
+def test_checkpoint_picks_one_generation_and_mixed_generations_are_refused(tmp_path, capsys):
+    """A replaced file holding two checkpoints' episodes of one method: without --a-checkpoint it is
+    refused (naming both), with a sha prefix or the checkpoint file it keeps that generation only."""
+    ck = tmp_path / "old.pt"
+    ck.write_bytes(b"old weights")
+    import hashlib
+    old_sha, new_sha = hashlib.sha256(b"old weights").hexdigest(), "ab" * 32
+    replaced = _write(tmp_path / "episodes.replaced.jsonl",
+                      [{**_rec("x", "s", f"o{i}", 0, True), "checkpoint_sha256": old_sha} for i in range(4)]
+                      + [{**_rec("x", "s", f"o{i}", 0, False), "checkpoint_sha256": new_sha} for i in range(4)])
+    assert len(read_records(replaced)) == 8  # one per episode and checkpoint, not first-wins
+    other = _write(tmp_path / "b.jsonl", [_rec("x", "s", f"o{i}", 0, i == 0) for i in range(4)])
+    assert main([f"{replaced}:x", f"{other}:x"]) == 2
+    err = capsys.readouterr().err
+    assert "more than one checkpoint" in err and old_sha[:12] in err and "--a-checkpoint" in err
+    assert main([f"{replaced}:x", f"{other}:x", "--a-checkpoint", str(ck)]) == 0
+    out = capsys.readouterr().out
+    assert "| s | 4 | 100.0 %" in out and "| 3 / 0 |" in out and f"checkpoint {old_sha[:12]} (4)" in out
+    assert main([f"{replaced}:x", f"{other}:x", "--a-checkpoint", "ABABAB"]) == 0  # a prefix, any case
+    assert "| s | 4 | 0.0 %" in capsys.readouterr().out
+    assert main([f"{replaced}:x", f"{other}:x", "--a-checkpoint", "cdcdcd"]) == 2
+    assert "no episodes of 'x' made with checkpoint cdcdcd" in capsys.readouterr().err
+    assert main([f"{replaced}:x", f"{other}:x", "--a-checkpoint", "abc"]) == 2
+    assert "neither a file nor a sha256 prefix" in capsys.readouterr().err
+
+
+def test_a_run_folders_episodes_take_their_checkpoint_from_run_json(tmp_path):
+    """Records written before they named their checkpoint: in a run folder's episodes.jsonl every one
+    was made with run.json's checkpoint of its policy; its episodes.replaced.jsonl gets no such guess."""
+    run = tmp_path / "run"
+    run.mkdir()
+    _write(run / "episodes.jsonl", [{**_rec("x", "s", "o", 0, True), "policy": "x"},
+                                    {**_rec("y", "s", "o", 0, True), "policy": "y", "checkpoint_sha256": "own"}])
+    _write(run / "episodes.replaced.jsonl", [{**_rec("x", "s", "o", 0, False), "policy": "x"}])
+    (run / "run.json").write_text(json.dumps({"checkpoints": {"x": ["x.pt", "cd" * 32], "y": ["y.pt", "ef" * 32]}}))
+    by_method = {r["method"]: r for r in read_records(run)}
+    assert by_method["x"]["checkpoint_sha256"] == "cd" * 32 and by_method["y"]["checkpoint_sha256"] == "own"
+    assert "checkpoint_sha256" not in read_records(run / "episodes.replaced.jsonl")[0]
+    (run / "run.json").write_text("[1, 2]")
+    with pytest.raises(CompareError, match="not an evaluation's run.json"):
+        read_records(run)

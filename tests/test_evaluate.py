@@ -300,6 +300,11 @@ def test_move_policy_records_keeps_everything_else(tmp_path):
     assert path.read_text() == lines[1] + lines[3] + '{"policy": "a", "torn'  # the torn tail is the store's
     assert aside.read_text() == lines[0] + lines[2]
     assert move_policy_records(path, "nobody", aside) == 0 and aside.read_text() == lines[0] + lines[2]
+    # with the checkpoint they were made with: a moved record that names none gets it, one that does keeps its own
+    path.write_text(json.dumps({"policy": "b", "n": 5, "checkpoint_sha256": "own"}) + "\n" + lines[1])
+    assert move_policy_records(path, "b", aside, checkpoint_sha256="was") == 2
+    moved = [json.loads(line) for line in aside.read_text().splitlines()[2:]]
+    assert [(r["n"], r["checkpoint_sha256"]) for r in moved] == [(5, "own"), (1, "was")]
 
 
 def test_replace_runs_a_retrained_checkpoint_again(quick_grasps, object_cache, tmp_path, capsys):
@@ -322,8 +327,12 @@ def test_replace_runs_a_retrained_checkpoint_again(quick_grasps, object_cache, t
     assert (out / "episodes.jsonl").read_text() == first and not (out / "episodes.replaced.jsonl").exists()
     rc, err = _cli(common + ["--checkpoint", str(new), "--replace", "primitive"], capsys)
     assert rc == 0 and "--replace primitive: its 1 episode(s)" in err and "0 done, 1 to run" in err
-    assert (out / "episodes.replaced.jsonl").read_text() == first
+    # the moved episode is the same one, naming the checkpoint it was made with; the new one names the new
+    assert [json.loads(x) for x in (out / "episodes.replaced.jsonl").read_text().splitlines()] == \
+        [json.loads(x) for x in first.splitlines()]
+    assert json.loads(first)["checkpoint_sha256"] == sha256(old)
     assert len((out / "episodes.jsonl").read_text().splitlines()) == 1
+    assert json.loads((out / "episodes.jsonl").read_text())["checkpoint_sha256"] == sha256(new)
     assert json.loads((out / "run.json").read_text())["checkpoints"]["primitive"][1] == sha256(new)
     rc, err = _cli(common + ["--checkpoint", str(new), "--replace", "primitive"], capsys)  # again: nothing to do
     assert rc == 0 and "1 done, 0 to run" in err and "--replace primitive: its" not in err

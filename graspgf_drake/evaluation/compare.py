@@ -14,12 +14,25 @@ Each side is ``PATH[:METHOD]``: PATH a run folder (its ``episodes.jsonl``) or a 
 one of its methods (without it: every method the two runs share, each paired with itself).
 Episodes pair by (split, seed, object, round); a pair whose target grasp differs means the runs did
 not use the same grasp files and is refused.
+
+Each episode record names the checkpoint that made it (``checkpoint_sha256``; in a run folder's
+``episodes.jsonl`` a record without one takes its policy's checkpoint from the folder's run.json,
+which every record there was made with). ``--a-checkpoint`` / ``--b-checkpoint`` (a checkpoint
+file or a sha256 prefix) keep one side's episodes of that checkpoint only: this picks one
+generation of a retrained policy out of the ``episodes.replaced.jsonl`` that ``evaluate --replace``
+fills, and a side holding an episode from more than one checkpoint is refused without it.
+
+    python -m graspgf_drake.evaluation.compare docs/results/episodes.replaced.jsonl:residual docs/results:residual \
+        --a-checkpoint checkpoints/residual_120_warm/policy.pt
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import math
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,7 +61,59 @@ def read_records(path: Path | str) -> list[dict]:
     for r in records:
         if "success" not in r:
             raise CompareError(f"{p}: an episode record without 'success' ({EpisodeKey.from_record(r).id})")
+    run_json = p.with_name("run.json")
+    if p.name == "episodes.jsonl" and run_json.is_file():  # not episodes.replaced.jsonl: older weights
+        try:
+            made_with = {pol: v[1] for pol, v in json.loads(run_json.read_text()).get("checkpoints", {}).items()}
+        except (ValueError, TypeError, IndexError, AttributeError) as e:
+            raise CompareError(f"{run_json}: not an evaluation's run.json ({type(e).__name__}: {e})") from None
+        records = [r if "checkpoint_sha256" in r or r.get("policy") not in made_with
+                   else {**r, "checkpoint_sha256": made_with[r["policy"]]} for r in records]
     return records
+
+
+def checkpoint_prefix(text: str) -> str:
+    """A ``--a-checkpoint`` / ``--b-checkpoint`` value as a sha256 prefix: a file's own digest, or
+    a prefix of at least 6 hex digits."""
+    if Path(text).is_file():
+        return hashlib.sha256(Path(text).read_bytes()).hexdigest()
+    if not re.fullmatch(r"[0-9a-fA-F]{6,64}", text):
+        raise CompareError(f"checkpoint {text!r}: neither a file nor a sha256 prefix (6 to 64 hex digits)")
+    return text.lower()
+
+
+def _shas(records: list[dict], method: str) -> str:
+    counts: dict[str, int] = {}
+    for r in records:
+        if r["method"] == method:
+            k = (r.get("checkpoint_sha256") or "none")[:12]
+            counts[k] = counts.get(k, 0) + 1
+    return ", ".join(f"{k} ({n})" for k, n in sorted(counts.items())) or "none"
+
+
+def of_checkpoint(records: list[dict], method: str, prefix: str | None, side: str) -> list[dict]:
+    """``records`` with the episodes of ``method`` narrowed to the checkpoint ``prefix`` (None: all,
+    which must then come from one checkpoint per episode)."""
+    mine = [r for r in records if r["method"] == method]
+    if prefix is not None:
+        keep = [r for r in mine if str(r.get("checkpoint_sha256") or "").startswith(prefix)]
+        if mine and not keep:
+            raise CompareError(f"side {side} has no episodes of {method!r} made with checkpoint {prefix[:12]} "
+                               f"(its episodes name: {_shas(records, method)})")
+        return [r for r in records if r["method"] != method] + keep
+    seen: dict[tuple, str | None] = {}
+    for r in mine:
+        k = (r["split"], int(r["seed"]), r["object"], int(r["round"]))
+        if k in seen and seen[k] != r.get("checkpoint_sha256"):
+            raise CompareError(f"side {side} holds episodes of {method!r} from more than one checkpoint "
+                               f"({_shas(records, method)}): pick one with --{side.lower()}-checkpoint")
+        seen[k] = r.get("checkpoint_sha256")
+    return records
+
+
+def _made_with(records: list[dict], method: str) -> str:
+    shas = {r.get("checkpoint_sha256") for r in records if r["method"] == method}
+    return "" if shas == {None} else f", checkpoint {_shas(records, method)}"
 
 
 def exact_mcnemar_p(only_a: int, only_b: int) -> float:
@@ -156,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("a", help="side A: RUN_FOLDER_OR_JSONL[:METHOD]")
     ap.add_argument("b", help="side B: RUN_FOLDER_OR_JSONL[:METHOD]")
     ap.add_argument("--markdown", type=Path, default=None, help="also write the table(s) to this file")
+    ap.add_argument("--a-checkpoint", default=None, metavar="FILE_OR_SHA",
+                    help="keep only side A's episodes made with this checkpoint (a file, or a sha256 prefix)")
+    ap.add_argument("--b-checkpoint", default=None, metavar="FILE_OR_SHA",
+                    help="keep only side B's episodes made with this checkpoint (a file, or a sha256 prefix)")
     ap.add_argument("--allow-unpaired", action="store_true",
                     help="compare the common episodes even when one side has episodes the other lacks")
     args = ap.parse_args(argv)
@@ -172,15 +241,19 @@ def main(argv: list[str] | None = None) -> int:
             pairs = [(m, m)]
         else:
             pairs = [(ma, mb)]
+        ka = checkpoint_prefix(args.a_checkpoint) if args.a_checkpoint else None
+        kb = checkpoint_prefix(args.b_checkpoint) if args.b_checkpoint else None
         blocks = []
         for m_a, m_b in pairs:
-            rows = pair(ra, m_a, rb, m_b)
+            sa, sb = of_checkpoint(ra, m_a, ka, "A"), of_checkpoint(rb, m_b, kb, "B")
+            rows = pair(sa, m_a, sb, m_b)
             total = rows[-1]
             if (total.unpaired_a or total.unpaired_b) and not args.allow_unpaired:
                 raise CompareError(f"{m_a} in {pa}: {total.unpaired_a} episodes without a partner in {pb}, "
                                    f"{total.unpaired_b} the other way: the runs did not cover the same "
                                    f"episodes (pass --allow-unpaired to compare the {total.pairs} common ones)")
-            blocks.append(f"### {m_a} ({pa}) vs {m_b} ({pb})\n\n" + markdown(f"{m_a}", f"{m_b}", rows))
+            blocks.append(f"### {m_a} ({pa}{_made_with(sa, m_a)}) vs {m_b} ({pb}{_made_with(sb, m_b)})\n\n"
+                          + markdown(f"{m_a}", f"{m_b}", rows))
     except CompareError as e:
         print(f"compare: {e}", file=sys.stderr)
         return 2

@@ -90,11 +90,16 @@ class ResultStore:
         self.close()
 
 
-def move_policy_records(path: Path | str, policy: str, aside: Path | str) -> int:
+def move_policy_records(path: Path | str, policy: str, aside: Path | str,
+                        checkpoint_sha256: str | None = None) -> int:
     """Move every record of ``policy`` (all its methods: ``:nocoll``, noise levels) from the results
     file ``path`` to ``aside`` (appended there first, then ``path`` rewritten atomically without them),
     so a retrained checkpoint's episodes can replace the old ones and nothing is lost. Returns how many
-    moved. Not for a file another evaluation is appending to."""
+    moved. Not for a file another evaluation is appending to.
+
+    ``checkpoint_sha256``: the checkpoint the moved records were made with (the run's fingerprint). A
+    moved record that does not name one yet (written before records carried it) gets it, so the
+    generations piled up in ``aside`` stay apart (``compare --a-checkpoint``)."""
     from graspgf_drake.atomic_file import atomic_write
     path, aside = Path(path), Path(aside)
     if not path.is_file():
@@ -108,7 +113,13 @@ def move_policy_records(path: Path | str, policy: str, aside: Path | str) -> int
         except ValueError:
             keep.append(line)  # a torn tail stays for ResultStore to cut off
             continue
-        (move if r.get("policy") == policy else keep).append(line)
+        if r.get("policy") != policy:
+            keep.append(line)
+        elif checkpoint_sha256 is not None and "checkpoint_sha256" not in r:
+            r["checkpoint_sha256"] = checkpoint_sha256
+            move.append((json.dumps(r, sort_keys=True) + "\n").encode())
+        else:
+            move.append(line)
     if move:
         with open(aside, "ab") as f:
             f.write(b"".join(move))
@@ -122,7 +133,9 @@ def move_policy_records(path: Path | str, policy: str, aside: Path | str) -> int
 def load_records(path: Path | str) -> list[dict]:
     """The episode records of a results file (read-only: a torn last line, the tail of a running or
     killed evaluation, is ignored, not cut off). Any other line that is not an episode record is an
-    error naming it, as :class:`ResultStore` makes it."""
+    error naming it, as :class:`ResultStore` makes it. An episode repeated with another checkpoint
+    (``checkpoint_sha256``: the generations ``--replace`` piles up in ``episodes.replaced.jsonl``) is
+    kept once per checkpoint; the same episode twice with the same one (or none) counts once."""
     path = Path(path)
     if not path.is_file():
         raise ResultsError(f"{path}: no such results file")
@@ -137,5 +150,5 @@ def load_records(path: Path | str) -> list[dict]:
             key = EpisodeKey.from_record(r).id
         except (ValueError, KeyError, TypeError) as e:
             raise ResultsError(f"{path}: line {n} is not an episode record ({e})") from None
-        out.setdefault(key, r)
+        out.setdefault((key, r.get("checkpoint_sha256")), r)
     return list(out.values())
