@@ -91,22 +91,23 @@ def _shas(records: list[dict], method: str) -> str:
     return ", ".join(f"{k} ({n})" for k, n in sorted(counts.items())) or "none"
 
 
-def of_checkpoint(records: list[dict], method: str, prefix: str | None, side: str) -> list[dict]:
+def of_checkpoint(records: list[dict], method: str, prefix: str | None, side: str, pick: str) -> list[dict]:
     """``records`` with the episodes of ``method`` narrowed to the checkpoint ``prefix`` (None: all,
-    which must then come from one checkpoint per episode)."""
+    which must then come from one checkpoint per episode). ``side`` names the records in an error,
+    ``pick`` says how to choose a checkpoint."""
     mine = [r for r in records if r["method"] == method]
     if prefix is not None:
         keep = [r for r in mine if str(r.get("checkpoint_sha256") or "").startswith(prefix)]
         if mine and not keep:
-            raise CompareError(f"side {side} has no episodes of {method!r} made with checkpoint {prefix[:12]} "
+            raise CompareError(f"{side} has no episodes of {method!r} made with checkpoint {prefix[:12]} "
                                f"(its episodes name: {_shas(records, method)})")
         return [r for r in records if r["method"] != method] + keep
     seen: dict[tuple, str | None] = {}
     for r in mine:
         k = (r["split"], int(r["seed"]), r["object"], int(r["round"]))
         if k in seen and seen[k] != r.get("checkpoint_sha256"):
-            raise CompareError(f"side {side} holds episodes of {method!r} from more than one checkpoint "
-                               f"({_shas(records, method)}): pick one with --{side.lower()}-checkpoint")
+            raise CompareError(f"{side} holds episodes of {method!r} from more than one checkpoint "
+                               f"({_shas(records, method)}): pick one with {pick}")
         seen[k] = r.get("checkpoint_sha256")
     return records
 
@@ -245,7 +246,8 @@ def main(argv: list[str] | None = None) -> int:
         kb = checkpoint_prefix(args.b_checkpoint) if args.b_checkpoint else None
         blocks = []
         for m_a, m_b in pairs:
-            sa, sb = of_checkpoint(ra, m_a, ka, "A"), of_checkpoint(rb, m_b, kb, "B")
+            sa = of_checkpoint(ra, m_a, ka, "side A", "--a-checkpoint")
+            sb = of_checkpoint(rb, m_b, kb, "side B", "--b-checkpoint")
             rows = pair(sa, m_a, sb, m_b)
             total = rows[-1]
             if (total.unpaired_a or total.unpaired_b) and not args.allow_unpaired:

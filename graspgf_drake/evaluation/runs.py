@@ -1,0 +1,171 @@
+"""Several training runs per method: each run's success on the same episodes, and the spread of the runs.
+
+One PPO run is one draw: on this task two seeds of the same command have differed by 13 points on the
+same 160 episodes (docs/results_log.md), more than most gaps between methods. So a method's row
+should be several runs, and a reader should see them side by side before reading any ordering into
+the means. This command takes one evaluation per run, all over the same episodes (as
+``evaluation.compare`` pairs them), and writes a table (each run per split with its 95 % Wilson
+interval; per method the mean over its runs and their range) and a figure of every run.
+
+    python -m graspgf_drake.evaluation.runs \\
+        "full method=docs/results:residual" "full method=docs/results/residual_120_warm120_s1:residual" \\
+        "PPO=docs/results:ppo" "PPO=docs/results/residual_120_ppo_s1:ppo" --out docs/results/runs
+
+Each run is ``LABEL=PATH[:METHOD][#CHECKPOINT]``: PATH a run folder or a results file, METHOD one of
+its methods (needed where the file holds several), CHECKPOINT a checkpoint file or sha256 prefix
+that picks one generation out of an ``episodes.replaced.jsonl``. Runs with the same LABEL form one
+method's row, in the order given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from graspgf_drake.evaluation.compare import (CompareError, _side, checkpoint_prefix, of_checkpoint,
+                                              read_records)
+from graspgf_drake.evaluation.stats import wilson_interval
+
+
+@dataclass
+class Run:
+    label: str
+    source: str
+    checkpoint: str | None                 # sha256 (12 digits) of the episodes' checkpoint, when named
+    outcomes: dict[tuple, bool]            # (split, seed, object, round) -> success
+
+    def rate(self, split: str | None = None) -> tuple[int, int]:
+        vals = [s for k, s in self.outcomes.items() if split is None or k[0] == split]
+        return sum(vals), len(vals)
+
+
+def parse_run(text: str) -> tuple[str, str, str | None]:
+    """``LABEL=PATH[:METHOD][#CHECKPOINT]`` -> (label, ``PATH[:METHOD]``, checkpoint or None)."""
+    label, eq, rest = text.partition("=")
+    if not eq or not label.strip() or not rest:
+        raise CompareError(f"run {text!r}: expected LABEL=PATH[:METHOD][#CHECKPOINT]")
+    rest, _, checkpoint = rest.partition("#")
+    return label.strip(), rest, checkpoint or None
+
+
+def load_run(text: str) -> Run:
+    label, where, checkpoint = parse_run(text)
+    path, method = _side(where)
+    records = read_records(path)
+    methods = sorted({r["method"] for r in records})
+    if method is None:
+        if len(methods) != 1:
+            raise CompareError(f"run {text!r}: {path} holds methods {', '.join(methods)}; name one as PATH:METHOD")
+        method = methods[0]
+    if method not in methods:
+        raise CompareError(f"run {text!r}: {path} has no episodes of method {method!r} "
+                           f"(it has {', '.join(methods)})")
+    prefix = checkpoint_prefix(checkpoint) if checkpoint else None
+    mine = [r for r in of_checkpoint(records, method, prefix, f"run {text!r}", "PATH:METHOD#CHECKPOINT")
+            if r["method"] == method]
+    shas = {r.get("checkpoint_sha256") for r in mine}
+    return Run(label, f"{path}:{method}", next(iter(shas))[:12] if len(shas) == 1 and None not in shas else None,
+               {(r["split"], int(r["seed"]), r["object"], int(r["round"])): bool(r["success"]) for r in mine})
+
+
+def check_same_episodes(runs: list[Run]) -> None:
+    """Every run must cover the same episodes: a mean over runs of different episodes mixes in the
+    difference of the episodes."""
+    first = runs[0]
+    for r in runs[1:]:
+        if r.outcomes.keys() != first.outcomes.keys():
+            only_a = len(first.outcomes.keys() - r.outcomes.keys())
+            only_b = len(r.outcomes.keys() - first.outcomes.keys())
+            raise CompareError(f"{r.source} and {first.source} do not cover the same episodes "
+                               f"({only_b} only in the first, {only_a} only in the second): evaluate every "
+                               f"run with the same --splits, --objects, --seeds and --rounds")
+
+
+def _pct(k: int, n: int) -> str:
+    lo, hi = wilson_interval(k, n)
+    return f"{100 * k / n:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]" if n else "-"
+
+
+def table(runs: list[Run]) -> str:
+    splits = sorted({k[0] for r in runs for k in r.outcomes})
+    head = ["method", "run", "checkpoint", *splits, "pooled"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    labels = list(dict.fromkeys(r.label for r in runs))
+    for label in labels:
+        mine = [r for r in runs if r.label == label]
+        for r in mine:
+            cells = [_pct(*r.rate(s)) for s in splits] + [_pct(*r.rate())]
+            lines.append(f"| {label} | `{r.source}` | {r.checkpoint or '-'} | " + " | ".join(cells) + " |")
+        if len(mine) > 1:
+            cells = []
+            for s in [*splits, None]:
+                rates = [100 * k / n for k, n in (r.rate(s) for r in mine) if n]
+                cells.append(f"**{sum(rates) / len(rates):.1f} %** ({min(rates):.1f}-{max(rates):.1f})")
+            lines.append(f"| **{label}** | mean of {len(mine)} runs (range) | | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def figure(runs: list[Run], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = list(dict.fromkeys(r.label for r in runs))
+    splits = [*sorted({k[0] for r in runs for k in r.outcomes}), None]
+    fig, axes = plt.subplots(1, len(splits), figsize=(4.2 * len(splits), 0.55 * len(labels) + 1.6), sharey=True)
+    for ax, split in zip(axes, splits):
+        for y, label in enumerate(labels):
+            mine = [r for r in runs if r.label == label]
+            rates = []
+            for j, r in enumerate(mine):
+                k, n = r.rate(split)
+                lo, hi = wilson_interval(k, n)
+                dy = (j - (len(mine) - 1) / 2) * 0.15
+                ax.errorbar(100 * k / n, y + dy, xerr=[[max(0.0, 100 * (k / n - lo))], [max(0.0, 100 * (hi - k / n))]], fmt="o",
+                            color=f"C{y % 10}", ms=5, capsize=2, lw=1)
+                rates.append(100 * k / n)
+            if len(rates) > 1:
+                ax.plot([sum(rates) / len(rates)] * 2, [y - 0.3, y + 0.3], color="k", lw=2)
+        ax.set_title(split or "pooled")
+        ax.set_xlabel("success (%)")
+        ax.set_xlim(0, 100)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(range(len(labels)), labels)
+    axes[0].invert_yaxis()
+    fig.suptitle("each training run on the same episodes, with its 95 % Wilson interval; black bar: mean of the runs",
+                 fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m graspgf_drake.evaluation.runs", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap.add_argument("runs", nargs="+", metavar="LABEL=PATH[:METHOD][#CHECKPOINT]", help="one evaluation per run")
+    ap.add_argument("--out", type=Path, default=None, help="write runs.md and runs.png into this folder")
+    args = ap.parse_args(argv)
+    try:
+        runs = [load_run(t) for t in args.runs]
+        check_same_episodes(runs)
+    except CompareError as e:
+        print(f"runs: {e}", file=sys.stderr)
+        return 2
+    text = table(runs) + "\n"
+    print(text, end="")
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "runs.md").write_text(f"Command: `python -m graspgf_drake.evaluation.runs "
+                                          + " ".join(f'"{t}"' for t in args.runs)
+                                          + f" --out {args.out}`\n\n" + text + "\n![every run](runs.png)\n")
+        figure(runs, args.out / "runs.png")
+        print(f"written {args.out / 'runs.md'} and {args.out / 'runs.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

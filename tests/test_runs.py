@@ -1,0 +1,47 @@
+"""Several training runs per method (graspgf_drake.evaluation.runs) on hand-built records."""
+
+import json
+
+from graspgf_drake.evaluation.runs import main
+
+
+def _write(path, method, successes, sha=None):
+    recs = [{"method": method, "policy": method, "split": "s" if i % 2 else "t", "seed": 0, "object": f"o{i}",
+             "round": 0, "grasp": 0, "success": ok, **({"checkpoint_sha256": sha} if sha else {})}
+            for i, ok in enumerate(successes)]
+    with open(path, "a") as f:
+        f.write("".join(json.dumps(r) + "\n" for r in recs))
+    return path
+
+
+def test_runs_table_means_ranges_and_figure(tmp_path, capsys):
+    a0 = _write(tmp_path / "a0.jsonl", "x", [True, True, False, False])            # t: 1/2, s: 1/2
+    replaced = _write(tmp_path / "rep.jsonl", "x", [True, True, True, True], sha="aa" * 32)
+    _write(replaced, "x", [False, False, False, False], sha="bb" * 32)           # a second generation
+    b = _write(tmp_path / "b.jsonl", "y", [False, True, False, False])
+    out = tmp_path / "runs"
+    assert main([f"A={a0}", f"A={replaced}:x#aaaaaa", f"B={b}", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| A | `" in text and "| aaaaaaaaaaaa | 100.0 % [" in text
+    # A's mean of its two runs: pooled (50 + 100) / 2 = 75 %, range 50-100; B has one run: no mean row
+    assert "| **A** | mean of 2 runs (range) | | **75.0 %** (50.0-100.0) | **75.0 %** (50.0-100.0) | **75.0 %** (50.0-100.0) |" in text
+    assert "**B**" not in text and "| 25.0 % [" in text
+    assert (out / "runs.png").stat().st_size > 10_000 and "![every run](runs.png)" in (out / "runs.md").read_text()
+
+
+def test_runs_errors_name_the_problem(tmp_path, capsys):
+    a = _write(tmp_path / "a.jsonl", "x", [True, False, True, False])
+    short = _write(tmp_path / "short.jsonl", "x", [True, False])
+    both = _write(tmp_path / "both.jsonl", "x", [True, False])
+    _write(both, "y", [True, False])
+    rep = _write(tmp_path / "rep.jsonl", "x", [True, False, True, False], sha="aa" * 32)
+    _write(rep, "x", [True, False, True, False], sha="bb" * 32)
+    cases = [([f"A={a}", f"A={short}"], "do not cover the same episodes"),
+             ([f"A={both}"], "holds methods x, y; name one"),
+             ([f"A={a}:z"], "no episodes of method 'z'"),
+             ([f"A={rep}:x"], "more than one checkpoint"),
+             ([f"A={rep}:x#cccccc"], "made with checkpoint cccccc"),
+             ([str(a)], "expected LABEL=PATH")]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        assert message in capsys.readouterr().err, argv
