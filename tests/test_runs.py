@@ -36,7 +36,8 @@ def test_runs_errors_name_the_problem(tmp_path, capsys):
     _write(both, "y", [True, False])
     rep = _write(tmp_path / "rep.jsonl", "x", [True, False, True, False], sha="aa" * 32)
     _write(rep, "x", [True, False, True, False], sha="bb" * 32)
-    cases = [([f"A={a}", f"A={short}"], "do not cover the same episodes"),
+    cases = [([f"A={a}", f"A={short}"], "do not cover the same episodes (2 only in the first, 0 only in the second)"),
+             ([f"A={a}", f"B={a}:x"], "is given twice"),
              ([f"A={both}"], "holds methods x, y; name one"),
              ([f"A={a}:z"], "no episodes of method 'z'"),
              ([f"A={rep}:x"], "more than one checkpoint"),

@@ -188,7 +188,7 @@ def pair(records_a: list[dict], method_a: str, records_b: list[dict], method_b: 
     return out
 
 
-def _side(text: str) -> tuple[Path, str | None]:
+def split_side(text: str) -> tuple[Path, str | None]:
     """``PATH[:METHOD]`` -> (path, method or None). A method name may hold ':' itself
     (``primitive:nocoll``), so the path is the shortest prefix before a ':' that exists."""
     if Path(text).exists():
@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="compare the common episodes even when one side has episodes the other lacks")
     args = ap.parse_args(argv)
     try:
-        (pa, ma), (pb, mb) = _side(args.a), _side(args.b)
+        (pa, ma), (pb, mb) = split_side(args.a), split_side(args.b)
         ra, rb = read_records(pa), read_records(pb)
         if ma is None and mb is None:
             methods = sorted({r["method"] for r in ra} & {r["method"] for r in rb})

@@ -24,8 +24,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from graspgf_drake.evaluation.compare import (CompareError, _side, checkpoint_prefix, of_checkpoint,
-                                              read_records)
+from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, of_checkpoint, read_records,
+                                              split_side)
 from graspgf_drake.evaluation.stats import wilson_interval
 
 
@@ -52,7 +52,7 @@ def parse_run(text: str) -> tuple[str, str, str | None]:
 
 def load_run(text: str) -> Run:
     label, where, checkpoint = parse_run(text)
-    path, method = _side(where)
+    path, method = split_side(where)
     records = read_records(path)
     methods = sorted({r["method"] for r in records})
     if method is None:
@@ -71,16 +71,19 @@ def load_run(text: str) -> Run:
 
 
 def check_same_episodes(runs: list[Run]) -> None:
-    """Every run must cover the same episodes: a mean over runs of different episodes mixes in the
-    difference of the episodes."""
-    first = runs[0]
-    for r in runs[1:]:
+    """Every run must cover the same episodes (a mean over runs of different episodes mixes in the
+    difference of the episodes), and no run may be given twice (it would count twice in a mean)."""
+    first, given = runs[0], set()
+    for r in runs:
+        if (r.source, r.checkpoint) in given:
+            raise CompareError(f"{r.source} (checkpoint {r.checkpoint or 'unnamed'}) is given twice")
+        given.add((r.source, r.checkpoint))
         if r.outcomes.keys() != first.outcomes.keys():
-            only_a = len(first.outcomes.keys() - r.outcomes.keys())
-            only_b = len(r.outcomes.keys() - first.outcomes.keys())
-            raise CompareError(f"{r.source} and {first.source} do not cover the same episodes "
-                               f"({only_b} only in the first, {only_a} only in the second): evaluate every "
-                               f"run with the same --splits, --objects, --seeds and --rounds")
+            only_first = len(first.outcomes.keys() - r.outcomes.keys())
+            only_this = len(r.outcomes.keys() - first.outcomes.keys())
+            raise CompareError(f"{first.source} and {r.source} do not cover the same episodes "
+                               f"({only_first} only in the first, {only_this} only in the second): evaluate "
+                               f"every run with the same --splits, --objects, --seeds and --rounds")
 
 
 def _pct(k: int, n: int) -> str:
