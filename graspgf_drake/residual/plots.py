@@ -29,6 +29,13 @@ def _eval_curve(rows: list[dict]) -> tuple[np.ndarray, ...]:
     return x, k / np.maximum(n, 1), lo, hi
 
 
+def _steps_axis(ax) -> None:
+    """Agent steps in thousands (``200k``): six-digit tick labels run into each other past 100 000."""
+    from matplotlib.ticker import FuncFormatter
+    ax.set_xlabel("agent steps")
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k" if v else "0"))
+
+
 def plot_curves(out: Path, title: str = "") -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -42,7 +49,7 @@ def plot_curves(out: Path, title: str = "") -> Path:
     for split in sorted({r["split"] for r in ev}):
         x, p, lo, hi = _eval_curve([r for r in ev if r["split"] == split])
         ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=f"{split} (deterministic, 95 % CI)")
-    ax.set_xlabel("agent steps")
+    _steps_axis(ax)
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
@@ -54,7 +61,7 @@ def plot_curves(out: Path, title: str = "") -> Path:
         k = min(10, len(rew))
         ax2.plot(x, rew, alpha=0.3, label="per iteration")
         ax2.plot(x[k - 1:], np.convolve(rew, np.ones(k) / k, mode="valid"), label=f"mean of {k}")
-        ax2.set_xlabel("agent steps")
+        _steps_axis(ax2)
         ax2.set_ylabel("episode reward (train rollouts)")
         ax2.grid(alpha=0.3)
         ax2.legend(fontsize=8)
@@ -102,7 +109,7 @@ def compare_runs(runs: list[Path], labels: list[str], path: Path, title: str = "
             ends.append(x[-1])
     for a, name in ((ax, "held-out objects, deterministic policy (95 % band)"),
                     (ax2, "train rollouts, stochastic (success over the last 50 episodes)")):
-        a.set_xlabel("agent steps")
+        _steps_axis(a)
         a.set_title(name, fontsize=10)
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
