@@ -52,7 +52,7 @@ import numpy as np
 
 from graspgf_drake.evaluation.plan import NOISE_LEVELS, SPLITS, EpisodeKey, Method, RoundSampler, noise_entropy, plan
 from graspgf_drake.atomic_file import atomic_write_text
-from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records, move_policy_records
+from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records, move_policy_records, sha256
 from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 
 REPO = Path(__file__).resolve().parents[1]
@@ -70,14 +70,6 @@ def policy_checkpoints(policy: str, path) -> dict:
 
 class EvalError(Exception):
     """A setting that stops the evaluation before it starts (one line, exit 1)."""
-
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def registered_policies() -> list[str]:

@@ -29,7 +29,6 @@ fills, and a side holding an episode from more than one checkpoint is refused wi
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import re
@@ -39,7 +38,7 @@ from pathlib import Path
 
 from graspgf_drake.evaluation.plan import EpisodeKey
 from graspgf_drake.evaluation.stats import wilson_interval
-from graspgf_drake.evaluation.store import ResultsError, load_records
+from graspgf_drake.evaluation.store import ResultsError, load_records, sha256
 
 
 class CompareError(ValueError):
@@ -72,11 +71,16 @@ def read_records(path: Path | str) -> list[dict]:
     return records
 
 
+def episode_of(r: dict) -> tuple:
+    """(split, seed, object, round): the episode a record is, whichever method ran it (what pairs runs)."""
+    return r["split"], int(r["seed"]), r["object"], int(r["round"])
+
+
 def checkpoint_prefix(text: str) -> str:
     """A ``--a-checkpoint`` / ``--b-checkpoint`` value as a sha256 prefix: a file's own digest, or
     a prefix of at least 6 hex digits."""
     if Path(text).is_file():
-        return hashlib.sha256(Path(text).read_bytes()).hexdigest()
+        return sha256(text)
     if not re.fullmatch(r"[0-9a-fA-F]{6,64}", text):
         raise CompareError(f"checkpoint {text!r}: neither a file nor a sha256 prefix (6 to 64 hex digits)")
     return text.lower()
@@ -104,7 +108,7 @@ def of_checkpoint(records: list[dict], method: str, prefix: str | None, side: st
         return [r for r in records if r["method"] != method] + keep
     seen: dict[tuple, str | None] = {}
     for r in mine:
-        k = (r["split"], int(r["seed"]), r["object"], int(r["round"]))
+        k = episode_of(r)
         if k in seen and seen[k] != r.get("checkpoint_sha256"):
             raise CompareError(f"{side} holds episodes of {method!r} from more than one checkpoint "
                                f"({_shas(records, method)}): pick one with {pick}")
@@ -158,7 +162,7 @@ def _by_key(records: list[dict], method: str) -> dict[tuple, dict]:
     out = {}
     for r in records:
         if r["method"] == method:
-            out.setdefault((r["split"], int(r["seed"]), r["object"], int(r["round"])), r)
+            out.setdefault(episode_of(r), r)
     return out
 
 

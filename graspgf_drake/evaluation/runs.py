@@ -24,8 +24,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, of_checkpoint, read_records,
-                                              split_side)
+from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, episode_of, of_checkpoint,
+                                              read_records, split_side)
 from graspgf_drake.evaluation.stats import wilson_interval
 
 
@@ -67,7 +67,7 @@ def load_run(text: str) -> Run:
             if r["method"] == method]
     shas = {r.get("checkpoint_sha256") for r in mine}
     return Run(label, f"{path}:{method}", next(iter(shas))[:12] if len(shas) == 1 and None not in shas else None,
-               {(r["split"], int(r["seed"]), r["object"], int(r["round"])): bool(r["success"]) for r in mine})
+               {episode_of(r): bool(r["success"]) for r in mine})
 
 
 def check_same_episodes(runs: list[Run]) -> None:
