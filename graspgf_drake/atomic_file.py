@@ -1,17 +1,28 @@
 """Atomic file writes: a temporary file in the target's folder, fsync, then rename over the target.
 
 A process killed at any moment leaves either the old file or the complete new one, never a torn
-one (data sets, checkpoints and progress files all rely on this for resumable long runs).
+one (data sets, checkpoints and progress files all rely on this for resumable long runs). Also the
+one file digest (:func:`sha256`) by which run records, manifests and episode records name a file.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
+
+
+def sha256(path: str | Path) -> str:
+    """A file's sha256 (read in 1 MiB blocks): what run.json and each episode record name a checkpoint by."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 @contextmanager

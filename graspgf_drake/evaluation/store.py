@@ -10,22 +10,13 @@ loses an episode.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
 from pathlib import Path
 
+from graspgf_drake.atomic_file import sha256  # noqa: F401 - evaluate and compare name checkpoints by it
 from graspgf_drake.evaluation.plan import EpisodeKey
-
-
-def sha256(path: Path | str) -> str:
-    """A file's sha256 (read in 1 MiB blocks): what run.json and each episode record name a checkpoint by."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 class ResultsError(ValueError):

@@ -15,13 +15,13 @@ Resumable: objects already re-verified under the same scenario are skipped.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from graspgf_drake.atomic_file import sha256
 from graspgf_drake.grasps import dataset as dsio
 from graspgf_drake.grasps.synthesize import DEFAULT_CACHE, object_seed
 
@@ -40,7 +40,7 @@ def scenario_tag(path: Path | None) -> str:
     """What the progress file records as the verification task: the YAML's name and content hash."""
     if path is None:
         return "default Scenario (the paper's task)"
-    return f"{Path(path).name} sha256:{hashlib.sha256(Path(path).read_bytes()).hexdigest()[:12]}"
+    return f"{Path(path).name} sha256:{sha256(path)[:12]}"
 
 
 def verify_object(args) -> dict:

@@ -284,8 +284,8 @@ def main(argv=None) -> int:
         asked = residual_config(args).mode
         if (args.baseline or args.no_scale or args.no_residual) and asked != config.mode:
             ap.error(f"--init-actor {args.init_actor} holds a {config.mode!r} policy, not {asked!r}")
-        import hashlib
-        init_actor = {"path": str(args.init_actor), "sha256": hashlib.sha256(args.init_actor.read_bytes()).hexdigest(),
+        from graspgf_drake.atomic_file import sha256
+        init_actor = {"path": str(args.init_actor), "sha256": sha256(args.init_actor),
                       "num_timesteps": int(actor_meta.get("num_timesteps", 0))}
     else:
         config = residual_config(args)

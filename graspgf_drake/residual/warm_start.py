@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -43,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgf_drake.atomic_file import sha256
 from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 from graspgf_drake.residual.demonstrations import save_demos, scripted_output
 
@@ -334,7 +334,7 @@ def main(argv=None) -> int:
                "teacher_success_with_noise": float(np.mean(successes)), "noise": args.noise,
                "data": str(args.data), "objects": len(names), "scenario": str(args.scenario) if args.scenario else None,
                "primitive": str(args.checkpoint),
-               "primitive_sha256": hashlib.sha256(args.checkpoint.read_bytes()).hexdigest(),
+               "primitive_sha256": sha256(args.checkpoint),
                "epochs": args.epochs, "lr": args.lr, "init_std": args.init_std, "network": args.network,
                "seed": args.seed, "collect_s": round(t_collect, 1), "fit_s": round(t_fit, 1), **scores}
     export_actor(policy, config, out, num_timesteps=0, warm_start=summary)
