@@ -42,6 +42,14 @@ def lift_poses(final_pose: np.ndarray, dt: float, lift: LiftTest | None = None) 
                       np.repeat(rise[-1:], n_hold, axis=0)])
 
 
+class SimulationDiverged(RuntimeError):
+    """The plant's state became NaN or infinite: the episode cannot go on (its outcome is a failure).
+
+    Drake does not always throw when that happens (an object that fell off the table, far from any
+    contact, integrates to NaN silently; its pose then breaks whatever reads it next), so the episode
+    checks the state after every advance and raises this, naming the object, the time and the part."""
+
+
 class GraspEpisode:
     """Owns one task Diagram (one object) and a Simulator; resets are cheap (no rebuild)."""
 
@@ -125,8 +133,25 @@ class GraspEpisode:
         elif action is not None:
             raise ValueError("this episode runs its own policy: step() takes no action")
         self._ticks += 1
-        self.simulator.AdvanceTo(self._ticks * self.scenario.policy_dt)
+        self._advance_to(self._ticks * self.scenario.policy_dt)
         return self.observation()
+
+    def _advance_to(self, t: float) -> None:
+        """``Simulator.AdvanceTo`` and then the plant's state checked finite (:class:`SimulationDiverged`)."""
+        self.simulator.AdvanceTo(t)
+        st = self.gd.station
+        pc = st.plant_context(self.context)
+        x = st.plant.GetPositionsAndVelocities(pc)
+        if np.all(np.isfinite(x)):
+            return
+        where = "the hand"
+        if st.object_body_index is not None:
+            body = st.plant.get_body(BodyIndex(st.object_body_index))
+            if not np.all(np.isfinite(st.plant.GetPositionsAndVelocities(pc, body.model_instance()))):
+                where = "the object"
+        raise SimulationDiverged(f"the plant diverged: {int(np.sum(~np.isfinite(x)))} of its {len(x)} state entries are "
+                                 f"NaN or infinite ({where}) at t = {t:.4f} s, tick {self._ticks}, object "
+                                 f"{getattr(self.obj, 'name', '?')!r}")
 
     @property
     def ticks(self) -> int:
@@ -167,9 +192,9 @@ class GraspEpisode:
         self.gd.wrist_source.set_trajectory(self._ctx(self.gd.wrist_source), poses, t0)
         if st.plays_wrist_path:
             st.play_wrist_path(self.context, poses, t0, dt)
-        self.simulator.AdvanceTo(t0 + (n_close + n_settle) * dt)  # closed and settled
+        self._advance_to(t0 + (n_close + n_settle) * dt)  # closed and settled
         wrist_before, obj_before = st.wrist_pose(self.context), self._object_pose()
-        self.simulator.AdvanceTo(t0 + (len(poses) - 1) * dt)
+        self._advance_to(t0 + (len(poses) - 1) * dt)
         wrist_after, obj_after = st.wrist_pose(self.context), self._object_pose()
         rise = float(np.clip(obj_after[2] - obj_before[2], 0.0, max(lift.height, 0.0)))
         change = float(np.linalg.norm(obj_after[:3] - wrist_after[:3]) - np.linalg.norm(obj_before[:3] - wrist_before[:3]))

@@ -90,8 +90,9 @@ class GraspEnv(gym.Env):
                 info.update(result.summary())
                 info["is_success"] = result.success
         except RuntimeError as e:
-            # The plant diverged (Drake refuses non-finite poses): end the episode as a failure with
-            # the last good observation; reset() restores the Diagram's state. Counted, not hidden.
+            # The plant diverged (the episode's SimulationDiverged, or Drake refusing a non-finite pose):
+            # end the episode as a failure with the last good observation; reset() restores the
+            # Diagram's state. Counted, not hidden.
             self.simulation_failures += 1
             info.update(is_success=False, simulation_failed=f"{type(e).__name__}: {e}"[:300],
                         simulation_failures=self.simulation_failures)

@@ -125,3 +125,42 @@ def test_a_diverged_plant_ends_the_episode_as_a_counted_failure(env, monkeypatch
     monkeypatch.undo()
     env.reset(seed=4)
     assert env.step(np.zeros(18, np.float32))[2] is False
+
+
+class _LastUpdateGoesNaN:
+    """The episode's Simulator, whose last discrete update of each advance leaves the object's pose NaN:
+    what happened in the run (the object, fallen off the table, far from any contact; Drake checks poses
+    only when the next step queries them, so the advance returned without a word). MultibodyPlant
+    refuses NaN through SetPositions, so the raw discrete state is written, as the update would."""
+
+    def __init__(self, episode):
+        from pydrake.multibody.tree import BodyIndex
+        self.simulator, st = episode.simulator, episode.gd.station
+        self.state = st.plant_context(episode.context).get_mutable_discrete_state_vector()
+        self.index = st.plant.get_body(BodyIndex(st.object_body_index)).floating_positions_start()
+
+    def AdvanceTo(self, t):
+        self.simulator.AdvanceTo(t)
+        self.state.SetAtIndex(self.index, np.nan)
+
+
+def test_an_object_gone_nan_without_drake_throwing_ends_the_episode_and_the_wrapper_keeps_going(env, monkeypatch):
+    """A PPO run died (2026-12-21) when an object integrated to NaN silently and the fingertip-distance
+    wrapper then read its pose: the episode now checks the state after each advance, the env ends the
+    episode as a counted failure, and the wrapper keeps the last finite distance."""
+    from graspgf_drake.residual.env_wrappers import TaskInfoWrapper
+
+    wrapped = TaskInfoWrapper(env, fingertip_distance=True)
+    _, info0 = wrapped.reset(seed=5)
+    before = wrapped.step(np.zeros(18, np.float32))[4]["fingertip_distance"]
+    assert np.isfinite(before) and before == pytest.approx(info0["fingertip_distance"], abs=0.05)
+    monkeypatch.setattr(env.episode, "simulator", _LastUpdateGoesNaN(env.episode))
+    failures = env.simulation_failures
+    _, reward, terminated, _, info = wrapped.step(np.zeros(18, np.float32))
+    assert terminated and reward == 0.0 and not info["is_success"] and env.simulation_failures == failures + 1
+    assert info["fingertip_distance"] == before
+    assert info["simulation_failed"].startswith("SimulationDiverged: the plant diverged: 1 of its ")
+    assert "(the object) at t = 0.0667 s, tick 2, object 'cylinder_000'" in info["simulation_failed"]
+    monkeypatch.undo()
+    wrapped.reset(seed=6)  # the reset restores the Diagram's state
+    assert wrapped.step(np.zeros(18, np.float32))[2] is False

@@ -163,12 +163,18 @@ def test_train_cli_runs_and_resumes(spec, one_grasp, object_cache, tmp_path):
     # a killed segment: it logged iteration 2 after the checkpoint of iteration 1, then died
     with open(out / "progress.csv", newline="") as f:
         header, first = list(csv.reader(f))
+    assert header[-1] == "diverged" and first[-1] == "0"  # no episode ended with a diverged plant
+    # a run begun before that column existed: its resume keeps the file's header (no column appended)
+    header, first = header[:-1], first[:-1]
+    with open(out / "progress.csv", "w", newline="") as f:
+        csv.writer(f).writerows([header, first])
     killed = [("2" if h == "iteration" else "-7") for h in header]
     with open(out / "progress.csv", "a", newline="") as f:
         csv.writer(f).writerow(killed)
     assert main(common + ["--total-steps", "100", "--resume"]) == 0
     rows = list(csv.DictReader(open(out / "progress.csv")))
     assert [int(r["iteration"]) for r in rows] == [1, 2] and int(rows[-1]["timesteps"]) == 100
+    assert all(len(r) == len(header) and None not in r for r in rows)
     assert json.loads((out / "run_resume_1.json").read_text())["eval_data"] == str(data)  # the run's own
     assert rows[0] == dict(zip(header, first))  # the kept row untouched, the killed one set aside:
     assert list(csv.reader(open(out / "progress.discarded_after_1.csv"))) == [header, killed]

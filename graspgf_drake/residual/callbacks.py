@@ -9,6 +9,7 @@ import json
 import math
 import os
 import random
+import sys
 import time
 from collections import deque
 from pathlib import Path
@@ -228,7 +229,7 @@ class BestActor:
 
 
 class TrainingMonitor(BaseCallback):
-    """Per PPO iteration: the time split, episode outcomes, a CSV row, the progress bar, checkpoints
+    """Per PPO iteration: the time split, episode outcomes (and how many ended with a diverged plant), a CSV row, the progress bar, checkpoints
     every ``checkpoint_every`` iterations, and ``evaluate(iteration)`` every ``eval_every``."""
 
     def __init__(self, out: Path, total_timesteps: int, checkpoint_every: int = 10, eval_every: int = 0,
@@ -247,6 +248,7 @@ class TrainingMonitor(BaseCallback):
         self.t_env = self.t_learn = self.t_other = 0.0
         self.iter_success: list[bool] = []
         self.iter_reward: list[float] = []
+        self.iter_diverged: list[str] = []  # the env's simulation_failed messages of this iteration
         self._ep_reward = None
 
     def _on_training_start(self) -> None:
@@ -255,13 +257,15 @@ class TrainingMonitor(BaseCallback):
         self._t_rollout_end = None
         self._steps0 = self.model.num_timesteps
         self.csv_path = self.out / "progress.csv"
-        new = not self.csv_path.exists()
+        new = not self.csv_path.exists() or self.csv_path.stat().st_size == 0
+        # a run begun before the "diverged" column existed keeps its header on resume (no column then)
+        self._diverged_column = new or "diverged" in self.csv_path.read_text().split("\n", 1)[0].split(",")
         self._csv = open(self.csv_path, "a", newline="")
         self._w = csv.writer(self._csv)
         if new:
             self._w.writerow(["iteration", "timesteps", "wall_s", "env_s", "learn_s", "other_s", "episodes", "success",
                               "success_recent", "ep_reward", "lr", "approx_kl", "value_loss", "policy_loss",
-                              "clip_fraction", "std", "steps_per_s"])
+                              "clip_fraction", "std", "steps_per_s", "diverged"])
         self._bar = None
         if self.progress:
             from tqdm import tqdm
@@ -287,6 +291,8 @@ class TrainingMonitor(BaseCallback):
         self._ep_reward += self.locals["rewards"]
         for i, (done, info) in enumerate(zip(self.locals["dones"], self.locals["infos"])):
             if done:
+                if "simulation_failed" in info:  # the env ended it as a failure: counted and shown
+                    self.iter_diverged.append(str(info["simulation_failed"]))
                 s = bool(info.get("is_success", False))
                 self.recent.append(s)
                 self.iter_success.append(s)
@@ -316,9 +322,13 @@ class TrainingMonitor(BaseCallback):
                           float(np.mean(self.iter_reward)) if self.iter_reward else float("nan"),
                           self.model.lr_schedule(1.0), v.get("train/approx_kl", float("nan")),
                           v.get("train/value_loss", float("nan")), v.get("train/policy_gradient_loss", float("nan")),
-                          v.get("train/clip_fraction", float("nan")), std, f"{sps:.2f}"])
+                          v.get("train/clip_fraction", float("nan")), std, f"{sps:.2f}"]
+                         + ([len(self.iter_diverged)] if self._diverged_column else []))
         self._csv.flush()
-        self.iter_success, self.iter_reward = [], []
+        if self.iter_diverged:
+            print(f"iteration {self.iteration}: {len(self.iter_diverged)} episode(s) ended as failures with a diverged "
+                  f"plant, e.g. {self.iter_diverged[0]}", file=sys.stderr, flush=True)
+        self.iter_success, self.iter_reward, self.iter_diverged = [], [], []
         if self._bar is not None:
             self._bar.set_postfix(it=self.iteration, success=f"{recent:.2f}", steps_s=f"{sps:.1f}",
                                   learn=f"{self.t_learn / max(self.t_env + self.t_learn + self.t_other, 1e-9):.0%}", lr=f"{self.model.lr_schedule(1.0):.1e}")

@@ -20,6 +20,7 @@ class TaskInfoWrapper(gym.Wrapper):
         self.fingertip_distance = fingertip_distance
         self._fk = None
         self._cloud_O = None
+        self._last_distance = 0.0
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -27,7 +28,8 @@ class TaskInfoWrapper(gym.Wrapper):
             ep = self.env.unwrapped.episode
             X_WO = as_rigid_transform(ep._object_pose())
             self._cloud_O = X_WO.inverse().multiply(np.asarray(ep.spec.cloud, float).T).T
-            info["fingertip_distance"] = self._distance()
+            self._last_distance = self._distance()
+            info["fingertip_distance"] = self._last_distance
         return obs, info
 
     def _distance(self) -> float:
@@ -44,7 +46,10 @@ class TaskInfoWrapper(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if self.fingertip_distance:
-            info["fingertip_distance"] = self._distance()
+            # a diverged plant (the env's simulation_failed) has no object pose to measure: its last one stands
+            if "simulation_failed" not in info:
+                self._last_distance = self._distance()
+            info["fingertip_distance"] = self._last_distance
         return obs, reward, terminated, truncated, info
 
 
