@@ -46,3 +46,37 @@ def test_runs_errors_name_the_problem(tmp_path, capsys):
     for argv, message in cases:
         assert main(argv) == 2, argv
         assert message in capsys.readouterr().err, argv
+
+
+def test_between_methods_rank_test_over_runs(tmp_path, capsys):
+    runs = {"A": [[True] * 4, [True, True, True, False]], "B": [[False] * 4, [True, False, False, False]]}
+    argv = [f"{lab}={_write(tmp_path / f'{lab}{i}.jsonl', lab.lower(), ok)}"
+            for lab, draws in runs.items() for i, ok in enumerate(draws)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    # A's runs 100 and 75 %, B's 0 and 25 %: A's ranks {3, 4} are the most extreme of the 6 splits, on either side
+    assert "| A | B | 2 / 2 | 87.5 % | 12.5 % | +75.0 | 0.333 |" in text
+    # with one run, B has no spread over runs: no test is printed
+    assert main(argv[:3]) == 0 and "Between methods" not in capsys.readouterr().out
+
+
+def test_rank_sum_exact_p_against_hand_counts_scipy_and_ties():
+    import numpy as np
+    import pytest
+    from scipy.stats import mannwhitneyu
+
+    from graspgf_drake.evaluation.stats import rank_sum_exact_p
+
+    assert rank_sum_exact_p([1, 2], [3, 4]) == pytest.approx(1 / 3)
+    # five against three, the thirteenth session's full method vs PPO: 4 of the 56 splits rank as low -> 8 / 56
+    assert rank_sum_exact_p([25.6, 31.9, 21.2, 34.4, 35.0], [26.2, 20.6, 19.4]) == pytest.approx(8 / 56)
+    assert rank_sum_exact_p([1, 1], [1, 1]) == 1.0 and rank_sum_exact_p([2, 1], [1, 2]) == 1.0
+    # ties at the edge: a = {5, 5}, b = {1, 5}: mid-ranks 3, 3 / 1, 3; rank sums of the 6 splits 6, 6, 6, 4, 4, 4
+    assert rank_sum_exact_p([5, 5], [1, 5]) == 1.0
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        a, b = rng.normal(size=rng.integers(1, 6)), rng.normal(size=rng.integers(1, 6)) + 1.0
+        assert rank_sum_exact_p(list(a), list(b)) == pytest.approx(mannwhitneyu(a, b, method="exact").pvalue)
+    for a, b, word in [([], [1.0], "both groups"), ([float("nan")], [1.0], "NaN"), ([0.0] * 20, [1.0] * 20, "exceed")]:
+        with pytest.raises(ValueError, match=word):
+            rank_sum_exact_p(a, b)

@@ -5,7 +5,9 @@ same 160 episodes (docs/results_log.md), more than most gaps between methods. So
 should be several runs, and a reader should see them side by side before reading any ordering into
 the means. This command takes one evaluation per run, all over the same episodes (as
 ``evaluation.compare`` pairs them), and writes a table (each run per split with its 95 % Wilson
-interval; per method the mean over its runs and their range) and a figure of every run.
+interval; per method the mean over its runs and their range), for every two methods with two or more
+runs each an exact rank test over their runs (pooled success per run: does one method's runs rank above
+the other's, whatever the episode-level noise?), and a figure of every run.
 
     python -m graspgf_drake.evaluation.runs \\
         "full method=docs/results:residual" "full method=docs/results/residual_120_warm120_s1:residual" \\
@@ -20,13 +22,14 @@ method's row, in the order given.
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, episode_of, of_checkpoint,
                                               read_records, split_side)
-from graspgf_drake.evaluation.stats import wilson_interval
+from graspgf_drake.evaluation.stats import rank_sum_exact_p, wilson_interval
 
 
 @dataclass
@@ -110,6 +113,25 @@ def table(runs: list[Run]) -> str:
     return "\n".join(lines)
 
 
+def between_methods(runs: list[Run]) -> str:
+    """Every two methods with >= 2 runs each: mean pooled success of each, the difference, the exact
+    two-sided rank-sum p over runs (each run one value). Empty when fewer than two such methods."""
+    labels = list(dict.fromkeys(r.label for r in runs))
+    rates = {lab: [100 * k / n for k, n in (r.rate() for r in runs if r.label == lab) if n] for lab in labels}
+    many = [lab for lab in labels if len(rates[lab]) > 1]
+    if len(many) < 2:
+        return ""
+    lines = ["Between methods over runs (pooled success of each run; exact two-sided rank-sum test, ties mid-ranked; "
+             "a method's runs are its draws, so p says whether its runs rank apart from the other's):", "",
+             "| A | B | runs A / B | mean A | mean B | A - B | p |", "|---|---|---|---|---|---|---|"]
+    for a, b in itertools.combinations(many, 2):
+        ma, mb = sum(rates[a]) / len(rates[a]), sum(rates[b]) / len(rates[b])
+        p = rank_sum_exact_p(rates[a], rates[b])
+        lines.append(f"| {a} | {b} | {len(rates[a])} / {len(rates[b])} | {ma:.1f} % | {mb:.1f} % | "
+                     f"{ma - mb:+.1f} | {p:.3f} |")
+    return "\n".join(lines)
+
+
 def figure(runs: list[Run], path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -158,7 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     except CompareError as e:
         print(f"runs: {e}", file=sys.stderr)
         return 2
-    text = table(runs) + "\n"
+    tests = between_methods(runs)
+    text = table(runs) + "\n" + (f"\n{tests}\n" if tests else "")
     print(text, end="")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)

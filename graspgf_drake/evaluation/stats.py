@@ -1,7 +1,9 @@
-"""Statistics of episode records: per-seed means, mean +- std over seeds, Wilson intervals, intent."""
+"""Statistics of episode records: per-seed means, mean +- std over seeds, Wilson intervals, intent, and an
+exact rank test between methods over their training runs."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import defaultdict
 from dataclasses import dataclass
@@ -20,6 +22,34 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def rank_sum_exact_p(a: list[float], b: list[float], max_splits: int = 2_000_000) -> float:
+    """Two-sided exact p of the Wilcoxon-Mann-Whitney rank sum: do the values of ``a`` rank apart from ``b``'s?
+
+    Over training runs (one success rate per run) a method is a handful of draws, too few for a normal
+    approximation; so every split of the pooled values into groups of ``len(a)`` and ``len(b)`` is
+    enumerated, ties get mid-ranks, and p is the share of splits whose rank sum lies at least as far from
+    its mean as the observed one (scipy's ``method="exact"`` assumes no ties; this handles them).
+    """
+    if len(a) < 1 or len(b) < 1:
+        raise ValueError(f"rank_sum_exact_p: both groups need a value (got {len(a)} and {len(b)})")
+    values = np.asarray([*a, *b], float)
+    if not np.all(np.isfinite(values)):
+        raise ValueError("rank_sum_exact_p: a value is NaN or infinite")
+    n, k = len(values), len(a)
+    if math.comb(n, k) > max_splits:
+        raise ValueError(f"rank_sum_exact_p: {math.comb(n, k)} splits of {n} values exceed {max_splits}")
+    order = np.argsort(values, kind="stable")
+    ranks = np.empty(n)
+    ranks[order] = np.arange(1, n + 1)
+    for v in np.unique(values):  # mid-ranks for ties
+        same = values == v
+        ranks[same] = ranks[same].mean()
+    centre = k * (n + 1) / 2
+    observed = abs(ranks[:k].sum() - centre)
+    sums = np.fromiter((ranks[list(c)].sum() for c in itertools.combinations(range(n), k)), float)
+    return float(np.mean(np.abs(sums - centre) >= observed - 1e-9))
 
 
 def _num(v) -> float:
