@@ -79,7 +79,9 @@ def split_objects(names: list[str], n: int) -> list[list[str]]:
 
 def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, pattern_split: str, fingertip: bool,
                  primitive_checkpoint: str | None = None):
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from systems.vec_envs import checked_subproc_vec_env
     groups = split_objects(names, n_envs)
     fns = [EnvFactory(data, groups[i % len(groups)], str(args.cache_dir), seed + 1000 * i, fingertip, pattern_split,
                       str(args.scenario) if args.scenario else None, primitive_checkpoint) for i in range(n_envs)]
@@ -88,7 +90,7 @@ def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, patt
         return make_backend(fns, backend="ray", ray_address=args.ray_address)
     if args.vec == "dummy" or n_envs == 1:
         return DummyVecEnv(fns)
-    return SubprocVecEnv(fns, start_method="forkserver")
+    return checked_subproc_vec_env(fns, start_method="forkserver")  # a worker that dies stops the run, not hangs it
 
 
 def residual_config(args):
