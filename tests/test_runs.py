@@ -55,7 +55,7 @@ def test_between_methods_rank_test_over_runs(tmp_path, capsys):
     assert main(argv) == 0
     text = capsys.readouterr().out
     # A's runs 100 and 75 %, B's 0 and 25 %: A's ranks {3, 4} are the most extreme of the 6 splits, on either side
-    assert "| A | B | 2 / 2 | 87.5 % | 12.5 % | +75.0 | 0.333 |" in text
+    assert "| A | B | 2 / 2 | 87.5 % | 12.5 % | +75.0 | 0.333 | 0.333 |" in text  # at the floor of 2 runs each
     # with one run, B has no spread over runs: no test is printed
     assert main(argv[:3]) == 0 and "Between methods" not in capsys.readouterr().out
 

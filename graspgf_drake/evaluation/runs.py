@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,13 +123,15 @@ def between_methods(runs: list[Run]) -> str:
     if len(many) < 2:
         return ""
     lines = ["Between methods over runs (pooled success of each run; exact two-sided rank-sum test, ties mid-ranked; "
-             "a method's runs are its draws, so p says whether its runs rank apart from the other's):", "",
-             "| A | B | runs A / B | mean A | mean B | A - B | p |", "|---|---|---|---|---|---|---|"]
+             "a method's runs are its draws, so p says whether its runs rank apart from the other's; the floor is the "
+             "smallest p these run counts can give, all of one side above all of the other):", "",
+             "| A | B | runs A / B | mean A | mean B | A - B | p | floor |", "|---|---|---|---|---|---|---|---|"]
     for a, b in itertools.combinations(many, 2):
         ma, mb = sum(rates[a]) / len(rates[a]), sum(rates[b]) / len(rates[b])
         p = rank_sum_exact_p(rates[a], rates[b])
+        floor = min(1.0, 2 / math.comb(len(rates[a]) + len(rates[b]), len(rates[a])))
         lines.append(f"| {a} | {b} | {len(rates[a])} / {len(rates[b])} | {ma:.1f} % | {mb:.1f} % | "
-                     f"{ma - mb:+.1f} | {p:.3f} |")
+                     f"{ma - mb:+.1f} | {p:.3f} | {floor:.3f} |")
     return "\n".join(lines)
 
 
