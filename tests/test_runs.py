@@ -55,7 +55,9 @@ def test_between_methods_rank_test_over_runs(tmp_path, capsys):
     assert main(argv) == 0
     text = capsys.readouterr().out
     # A's runs 100 and 75 %, B's 0 and 25 %: A's ranks {3, 4} are the most extreme of the 6 splits, on either side
-    assert "| A | B | 2 / 2 | 87.5 % | 12.5 % | +75.0 | 0.333 | 0.333 |" in text  # at the floor of 2 runs each
+    # per split: s holds episodes 1, 3 (A's runs 100, 50 %; B's 0, 0 %), t holds 0, 2 (A: 100, 100 %; B: 0, 50 %)
+    assert "| A | B | 2 / 2 | 0.333 | +75.0 (0.333) | +75.0 (0.333) | 87.5 / 12.5 %, +75.0 (0.333) |" in text
+    assert "| floor | s: A - B (p) | t: A - B (p) | pooled: A / B, A - B (p) |" in text
     # with one run, B has no spread over runs: no test is printed
     assert main(argv[:3]) == 0 and "Between methods" not in capsys.readouterr().out
 

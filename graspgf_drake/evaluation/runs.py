@@ -115,23 +115,33 @@ def table(runs: list[Run]) -> str:
 
 
 def between_methods(runs: list[Run]) -> str:
-    """Every two methods with >= 2 runs each: mean pooled success of each, the difference, the exact
-    two-sided rank-sum p over runs (each run one value). Empty when fewer than two such methods."""
+    """Every two methods with >= 2 runs each, per split and pooled: the difference of their mean success
+    over runs and the exact two-sided rank-sum p over runs (each run one value). Empty when fewer than
+    two such methods."""
     labels = list(dict.fromkeys(r.label for r in runs))
-    rates = {lab: [100 * k / n for k, n in (r.rate() for r in runs if r.label == lab) if n] for lab in labels}
-    many = [lab for lab in labels if len(rates[lab]) > 1]
+    splits = [*sorted({k[0] for r in runs for k in r.outcomes}), None]
+
+    def rates(label, split):
+        return [100 * k / n for k, n in (r.rate(split) for r in runs if r.label == label) if n]
+
+    many = [lab for lab in labels if len(rates(lab, None)) > 1]
     if len(many) < 2:
         return ""
-    lines = ["Between methods over runs (pooled success of each run; exact two-sided rank-sum test, ties mid-ranked; "
-             "a method's runs are its draws, so p says whether its runs rank apart from the other's; the floor is the "
+    head = ["A", "B", "runs A / B", "floor", *(f"{s}: A - B (p)" for s in splits[:-1]), "pooled: A / B, A - B (p)"]
+    lines = ["Between methods over runs (each run's success; exact two-sided rank-sum test, ties mid-ranked; a "
+             "method's runs are its draws, so p says whether its runs rank apart from the other's; the floor is the "
              "smallest p these run counts can give, all of one side above all of the other):", "",
-             "| A | B | runs A / B | mean A | mean B | A - B | p | floor |", "|---|---|---|---|---|---|---|---|"]
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for a, b in itertools.combinations(many, 2):
-        ma, mb = sum(rates[a]) / len(rates[a]), sum(rates[b]) / len(rates[b])
-        p = rank_sum_exact_p(rates[a], rates[b])
-        floor = min(1.0, 2 / math.comb(len(rates[a]) + len(rates[b]), len(rates[a])))
-        lines.append(f"| {a} | {b} | {len(rates[a])} / {len(rates[b])} | {ma:.1f} % | {mb:.1f} % | "
-                     f"{ma - mb:+.1f} | {p:.3f} | {floor:.3f} |")
+        na, nb = len(rates(a, None)), len(rates(b, None))
+        cells = []
+        for split in splits:
+            ra, rb = rates(a, split), rates(b, split)
+            ma, mb = sum(ra) / len(ra), sum(rb) / len(rb)
+            diff = f"{ma - mb:+.1f} ({rank_sum_exact_p(ra, rb):.3f})"
+            cells.append(diff if split else f"{ma:.1f} / {mb:.1f} %, {diff}")
+        floor = min(1.0, 2 / math.comb(na + nb, na))
+        lines.append(f"| {a} | {b} | {na} / {nb} | {floor:.3f} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
