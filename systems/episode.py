@@ -144,7 +144,7 @@ class GraspEpisode:
         x = st.plant.GetPositionsAndVelocities(pc)
         if np.all(np.isfinite(x)):
             return
-        where = "the hand"
+        where = "the hand or arm"
         if st.object_body_index is not None:
             body = st.plant.get_body(BodyIndex(st.object_body_index))
             if not np.all(np.isfinite(st.plant.GetPositionsAndVelocities(pc, body.model_instance()))):

@@ -45,7 +45,11 @@ def _checked_subproc_class():
         def _died(self, i: int) -> EnvWorkerDied:
             p = self.processes[i]
             p.join(timeout=5)
-            self.waiting, self.closed = False, True  # the env cannot go on; close() must not wait on it
+            for q in self.processes:  # the env cannot go on: no worker is left behind, and close() has nothing to wait on
+                if q.is_alive():
+                    q.terminate()
+                    q.join(timeout=5)
+            self.waiting, self.closed = False, True
             return EnvWorkerDied(f"rollout worker {i} (pid {p.pid}) exited with code {p.exitcode} while the parent "
                                  "waited for its step: its env raised (the worker's traceback is printed above)")
 

@@ -80,7 +80,8 @@ def test_a_worker_that_raises_is_an_error_in_the_parent_not_a_hang(start_method,
     err = outcome["result"]
     assert isinstance(err, EnvWorkerDied), err
     assert "rollout worker 1 (pid" in str(err) and "exited with code" in str(err)
-    venv.processes[0].terminate()
+    assert not any(p.is_alive() for p in venv.processes)  # the healthy worker is not left behind
+    venv.close()  # and closing after the error is harmless
 
 
 def test_the_checked_env_steps_as_sb3s():

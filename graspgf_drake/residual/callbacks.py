@@ -229,8 +229,9 @@ class BestActor:
 
 
 class TrainingMonitor(BaseCallback):
-    """Per PPO iteration: the time split, episode outcomes (and how many ended with a diverged plant), a CSV row, the progress bar, checkpoints
-    every ``checkpoint_every`` iterations, and ``evaluate(iteration)`` every ``eval_every``."""
+    """Per PPO iteration: the time split, episode outcomes (and how many ended with a diverged plant), a
+    CSV row, the progress bar, checkpoints every ``checkpoint_every`` iterations, and
+    ``evaluate(iteration)`` every ``eval_every``."""
 
     def __init__(self, out: Path, total_timesteps: int, checkpoint_every: int = 10, eval_every: int = 0,
                  evaluate=None, state_extra=None, progress: bool = True, kl_cb: KLAdaptiveLR | None = None,
@@ -259,7 +260,10 @@ class TrainingMonitor(BaseCallback):
         self.csv_path = self.out / "progress.csv"
         new = not self.csv_path.exists() or self.csv_path.stat().st_size == 0
         # a run begun before the "diverged" column existed keeps its header on resume (no column then)
-        self._diverged_column = new or "diverged" in self.csv_path.read_text().split("\n", 1)[0].split(",")
+        if not new:
+            with open(self.csv_path, newline="") as f:
+                header = f.readline().strip().split(",")
+        self._diverged_column = new or "diverged" in header
         self._csv = open(self.csv_path, "a", newline="")
         self._w = csv.writer(self._csv)
         if new:
