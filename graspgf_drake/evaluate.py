@@ -51,8 +51,8 @@ from pathlib import Path
 import numpy as np
 
 from graspgf_drake.evaluation.plan import NOISE_LEVELS, SPLITS, EpisodeKey, Method, RoundSampler, noise_entropy, plan
-from graspgf_drake.atomic_file import atomic_write_text
-from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records, move_policy_records, sha256
+from graspgf_drake.atomic_file import atomic_write_text, sha256
+from graspgf_drake.evaluation.store import ResultsError, ResultStore, load_records, move_policy_records
 from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 
 REPO = Path(__file__).resolve().parents[1]

@@ -15,6 +15,7 @@ local Ray unless ``ray_address`` names a cluster (``"auto"``, ``"ray://head:1000
 from __future__ import annotations
 
 import argparse
+import functools
 from collections.abc import Callable, Sequence
 
 import gymnasium as gym
@@ -27,7 +28,8 @@ class EnvWorkerDied(RuntimeError):
     worker printed the traceback above and exited)."""
 
 
-def _checked_subproc_class():
+@functools.cache
+def _checked_subproc_class():  # one class, built on first use (SB3 is imported only then)
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     class CheckedSubprocVecEnv(SubprocVecEnv):
@@ -78,7 +80,7 @@ def _checked_subproc_class():
 
 
 def checked_subproc_vec_env(env_fns: Sequence[Callable[[], gym.Env]], start_method: str = "spawn"):
-    """A :class:`CheckedSubprocVecEnv` (the class is built on first use: SB3 is imported only then)."""
+    """A :class:`CheckedSubprocVecEnv` of the factories."""
     return _checked_subproc_class()(list(env_fns), start_method=start_method)
 
 

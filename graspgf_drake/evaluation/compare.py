@@ -36,9 +36,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from graspgf_drake.atomic_file import sha256
 from graspgf_drake.evaluation.plan import EpisodeKey
 from graspgf_drake.evaluation.stats import wilson_interval
-from graspgf_drake.evaluation.store import ResultsError, load_records, sha256
+from graspgf_drake.evaluation.store import ResultsError, load_records
 
 
 class CompareError(ValueError):

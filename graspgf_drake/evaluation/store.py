@@ -15,7 +15,6 @@ import math
 import os
 from pathlib import Path
 
-from graspgf_drake.atomic_file import sha256  # noqa: F401 - evaluate and compare name checkpoints by it
 from graspgf_drake.evaluation.plan import EpisodeKey
 
 
