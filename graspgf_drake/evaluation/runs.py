@@ -39,6 +39,7 @@ class Run:
     source: str
     checkpoint: str | None                 # sha256 (12 digits) of the episodes' checkpoint, when named
     outcomes: dict[tuple, bool]            # (split, seed, object, round) -> success
+    method: str = ""                       # the evaluated method's name in the records
 
     def rate(self, split: str | None = None) -> tuple[int, int]:
         vals = [s for k, s in self.outcomes.items() if split is None or k[0] == split]
@@ -71,7 +72,7 @@ def load_run(text: str) -> Run:
             if r["method"] == method]
     shas = {r.get("checkpoint_sha256") for r in mine}
     return Run(label, f"{path}:{method}", next(iter(shas))[:12] if len(shas) == 1 and None not in shas else None,
-               {episode_of(r): bool(r["success"]) for r in mine})
+               {episode_of(r): bool(r["success"]) for r in mine}, method)
 
 
 def check_same_episodes(runs: list[Run]) -> None:
