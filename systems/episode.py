@@ -42,14 +42,6 @@ def lift_poses(final_pose: np.ndarray, dt: float, lift: LiftTest | None = None) 
                       np.repeat(rise[-1:], n_hold, axis=0)])
 
 
-class SimulationDiverged(RuntimeError):
-    """The plant's state became NaN or infinite: the episode cannot go on (its outcome is a failure).
-
-    Drake does not always throw when that happens (an object that fell off the table, far from any
-    contact, integrates to NaN silently; its pose then breaks whatever reads it next), so the episode
-    checks the state after every advance and raises this, naming the object, the time and the part."""
-
-
 class GraspEpisode:
     """Owns one task Diagram (one object) and a Simulator; resets are cheap (no rebuild)."""
 
@@ -137,21 +129,11 @@ class GraspEpisode:
         return self.observation()
 
     def _advance_to(self, t: float) -> None:
-        """``Simulator.AdvanceTo`` and then the plant's state checked finite (:class:`SimulationDiverged`)."""
+        """``Simulator.AdvanceTo`` and then the plant's state checked finite
+        (:class:`systems.station.SimulationDiverged`)."""
         self.simulator.AdvanceTo(t)
-        st = self.gd.station
-        pc = st.plant_context(self.context)
-        x = st.plant.GetPositionsAndVelocities(pc)
-        if np.all(np.isfinite(x)):
-            return
-        where = "the hand or arm"
-        if st.object_body_index is not None:
-            body = st.plant.get_body(BodyIndex(st.object_body_index))
-            if not np.all(np.isfinite(st.plant.GetPositionsAndVelocities(pc, body.model_instance()))):
-                where = "the object"
-        raise SimulationDiverged(f"the plant diverged: {int(np.sum(~np.isfinite(x)))} of its {len(x)} state entries are "
-                                 f"NaN or infinite ({where}) at t = {t:.4f} s, tick {self._ticks}, object "
-                                 f"{getattr(self.obj, 'name', '?')!r}")
+        self.gd.station.check_finite(self.context, f"at t = {t:.4f} s, tick {self._ticks}, object "
+                                                   f"{getattr(self.obj, 'name', '?')!r}")
 
     @property
     def ticks(self) -> int:

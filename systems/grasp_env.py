@@ -90,7 +90,7 @@ class GraspEnv(gym.Env):
                 info.update(result.summary())
                 info["is_success"] = result.success
         except RuntimeError as e:
-            # The plant diverged (the episode's SimulationDiverged, or Drake refusing a non-finite pose):
+            # The plant diverged (the station's SimulationDiverged, or Drake refusing a non-finite pose):
             # end the episode as a failure with the last good observation; reset() restores the
             # Diagram's state. Counted, not hidden.
             self.simulation_failures += 1

@@ -21,6 +21,9 @@ forced to ``joint_position``, whatever the YAML says), which the arm's PD tracks
 [q_cmd; finite-difference velocity] sampled every ``arm_command_period`` (5 ms). There is no
 wrist pose and no IK on the robot side.
 
+The plant's state is checked finite every 10 ms of simulated time: a diverged simulation stops
+with one line naming the part and the time (exit 1) instead of publishing NaN statuses.
+
 ``--log PATH`` records all traffic to an LCM log; ``--replay PATH`` republishes a log instead of
 simulating. utimes are the simulated clock plus ``CLOCK_OFFSET`` (1 s), so none is the reserved 0.
 """
@@ -39,8 +42,23 @@ from systems.hardware_drivers import (CLOCK_OFFSET, ArmCommandReceiver, HandComm
 from systems.hardware_sim_diagram import HardwareSim, build_hardware_sim  # noqa: F401
 from systems.human_task import HumanTask, sample_human_task, side_grasp_wrist_pose  # noqa: F401
 from systems.lcm_interface import URL_POLICY, LcmUrlError, check_lcm_url
+from systems.station import SimulationDiverged
 
 log = logging.getLogger("graspgf.hardware_sim")
+
+
+CHECK_PERIOD = 0.01  # s of simulated time between checks that the plant's state is finite
+
+
+def advance_checked(sim, hw: HardwareSim, t_end: float, period: float = CHECK_PERIOD) -> None:
+    """``sim.AdvanceTo(t_end)`` in steps of ``period``, the plant's state checked finite after each
+    (:class:`systems.station.SimulationDiverged`), so a diverged simulation stops within one period
+    instead of publishing NaN statuses for the rest of the run."""
+    t = sim.get_context().get_time()
+    while t < t_end - 1e-12:
+        t = min(t_end, t + period)
+        sim.AdvanceTo(t)
+        hw.station.check_finite(sim.get_context(), f"at t = {t:.3f} s of the simulated robot")
 
 
 def _parser() -> Parser:
@@ -107,7 +125,10 @@ def _main(args) -> int:
     hw.initialise(sim.get_mutable_context())
     sim.set_target_realtime_rate(args.realtime)
     sim.Initialize()
-    sim.AdvanceTo(args.duration)
+    try:
+        advance_checked(sim, hw, args.duration)
+    except SimulationDiverged as e:
+        raise CliError(f"{e}; the simulator stopped", DATA) from None
     z = hw.diagram.GetOutputPort("object_pose").Eval(sim.get_context())[2]
     log.info("done: object height %.3f m (rest %.3f m), %d rejected commands", z, obj.rest_height,
              len(hw.rejected_commands()))

@@ -5,7 +5,8 @@ differential IK is seeded from the first UR10E_STATUS at ``Simulator.Initialize`
 hardware simulator advances first, then the deploy Diagram; LCM traffic is dispatched between them,
 so a message published in one step is seen in the next. Every command on the wire is recorded
 (``arm_commands``, ``hand_commands``: (utime, values)) for checks against the limits;
-``restart_deploy`` replaces the deploy side by a fresh one (a restarted deploy process).
+``restart_deploy`` replaces the deploy side by a fresh one (a restarted deploy process). A simulated
+robot whose state goes NaN stops the loopback with :class:`systems.station.SimulationDiverged`.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ class Loopback:
         self.time += self.step_size
         self.lcm.HandleSubscriptions(0)
         self.hw_sim.AdvanceTo(self.time)
+        self.hw.station.check_finite(self.hw_sim.get_context(), f"at t = {self.time:.4f} s of the loopback's robot")
         self.lcm.HandleSubscriptions(0)
         if self._restart_pending:  # the robots reported into the new inbox: start as on hardware
             self._restart_pending = False

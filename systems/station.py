@@ -261,6 +261,14 @@ class ConstantPose(LeafSystem):
         self.DeclareVectorOutputPort("pose", 7, lambda c, o: o.SetFromVector(np.array([0, 0, 0, 1, 0, 0, 0.0])))
 
 
+class SimulationDiverged(RuntimeError):
+    """The plant's state became NaN or infinite: the simulation cannot go on (an episode's outcome is a failure).
+
+    Drake does not always throw when that happens (an object that fell off the table, far from any
+    contact, integrates to NaN silently; its pose then breaks whatever reads it next), so whoever
+    advances a station checks it after every advance (:meth:`Station.check_finite`)."""
+
+
 @dataclass
 class Station:
     """The built Diagram and the handles the episode code needs."""
@@ -348,6 +356,21 @@ class Station:
         body = self.plant.get_body(BodyIndex(self.object_body_index))
         self.plant.SetFreeBodyPose(pc, body, vector_to_pose(pose))
         self.plant.SetFreeBodySpatialVelocity(pc, body, SpatialVelocity(np.zeros(6)))
+
+    def check_finite(self, root_context, when: str) -> None:
+        """Raise :class:`SimulationDiverged` if the plant's state holds NaN or infinities, naming the part
+        (the object, or the hand or arm) and ``when`` (e.g. "at t = 0.0667 s, tick 2, object 'x'")."""
+        pc = self.plant_context(root_context)
+        x = self.plant.GetPositionsAndVelocities(pc)
+        if np.all(np.isfinite(x)):
+            return
+        where = "the hand or arm"
+        if self.object_body_index is not None:
+            body = self.plant.get_body(BodyIndex(self.object_body_index))
+            if not np.all(np.isfinite(self.plant.GetPositionsAndVelocities(pc, body.model_instance()))):
+                where = "the object"
+        raise SimulationDiverged(f"the plant diverged: {int(np.sum(~np.isfinite(x)))} of its {len(x)} state entries are "
+                                 f"NaN or infinite ({where}) {when}")
 
     def object_pose(self, root_context) -> np.ndarray:
         pc = self.plant_context(root_context)

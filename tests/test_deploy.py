@@ -354,3 +354,49 @@ def test_control_period_comes_from_the_scenario():
                         default_policy(task=sc.task)).supervisor.control_period == pytest.approx(0.005)
     with pytest.raises(ScenarioError, match="deploy_control_period"):
         load_scenario("ur10e.yaml", deploy_control_period=0.004)  # does not divide the 25 ms policy period
+
+
+class _ObjectGoesNaN:
+    """A hardware simulator's Simulator whose advances past ``after`` leave the object's pose NaN (the raw
+    discrete state, as a silent divergence would: MultibodyPlant refuses NaN through SetPositions)."""
+
+    def __init__(self, sim, station, after: float):
+        from pydrake.multibody.tree import BodyIndex
+        self.sim, self.after = sim, after
+        self.state = station.plant_context(sim.get_mutable_context()).get_mutable_discrete_state_vector()
+        self.index = station.plant.get_body(BodyIndex(station.object_body_index)).floating_positions_start()
+
+    def AdvanceTo(self, t):
+        self.sim.AdvanceTo(t)
+        if t > self.after:
+            self.state.SetAtIndex(self.index + 4, np.nan)
+
+    def __getattr__(self, name):
+        return getattr(self.sim, name)
+
+
+def test_a_diverged_robot_simulation_stops_the_loopback_and_the_hardware_sim(setup):
+    """The episode's finite-state check (2026-12-21) also guards the simulated robot: the loopback stops at
+    the step the object went NaN, and the hardware simulator's run within one check period."""
+    from pydrake.systems.analysis import Simulator
+
+    from systems.hardware_sim import CHECK_PERIOD, advance_checked
+    from systems.hardware_sim_diagram import build_hardware_sim
+    from systems.station import SimulationDiverged
+    lb = _loopback(setup)
+    lb.run_until(0.05)
+    lb.hw_sim = _ObjectGoesNaN(lb.hw_sim, lb.hw.station, after=0.07)
+    lb.run_until(0.07)  # still finite
+    with pytest.raises(SimulationDiverged, match=r"1 of its \d+ state entries are NaN or infinite \(the object\) at "
+                                                 r"t = 0\.07\d+ s of the loopback's robot"):
+        lb.run_until(0.2)
+    assert lb.time < 0.07 + 2 * lb.step_size
+    scenario, obj, task = setup
+    hw = build_hardware_sim(scenario, obj, DrakeLcm("memq://"), task)
+    sim = Simulator(hw.diagram)
+    hw.initialise(sim.get_mutable_context())
+    sim.Initialize()
+    nan_sim = _ObjectGoesNaN(sim, hw.station, after=0.03)
+    with pytest.raises(SimulationDiverged, match=r"\(the object\) at t = 0\.040 s of the simulated robot"):
+        advance_checked(nan_sim, hw, 1.0)
+    assert sim.get_context().get_time() == pytest.approx(0.03 + CHECK_PERIOD)
