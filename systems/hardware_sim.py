@@ -54,6 +54,8 @@ def advance_checked(sim, hw: HardwareSim, t_end: float, period: float = CHECK_PE
     """``sim.AdvanceTo(t_end)`` in steps of ``period``, the plant's state checked finite after each
     (:class:`systems.station.SimulationDiverged`), so a diverged simulation stops within one period
     instead of publishing NaN statuses for the rest of the run."""
+    if not period > 0:
+        raise ValueError(f"advance_checked: period {period} s must be > 0")
     t = sim.get_context().get_time()
     while t < t_end - 1e-12:
         t = min(t_end, t + period)
