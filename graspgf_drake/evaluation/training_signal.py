@@ -237,7 +237,7 @@ def markdown(runs: list[RunSignals], rows: list[dict], window: float, permutatio
               "centred on their method's mean, permuted inside each method):", "",
               "| signal | over all runs: rho (p), n | within methods: rho (p), n |", "|---|---|---|"]
     for row in rows:
-        cells = [f"{_f(rho)} ({p:.3f}), {n}" if np.isfinite(rho) else f"- (a constant signal), {n}"
+        cells = [f"{_f(rho)} ({'< 0.001' if p < 0.001 else f'{p:.3f}'}), {n}" if np.isfinite(rho) else f"- (a constant signal), {n}"
                  for rho, p, n in ((row["rho"], row["p"], row["n"]), (row["rho_within"], row["p_within"], row["n_within"]))]
         lines.append(f"| {row['signal']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
