@@ -224,6 +224,10 @@ def _f(v: float, digits: int = 2) -> str:
     return "-" if not np.isfinite(v) else f"{v:+.{digits}f}"
 
 
+def _p(p: float) -> str:
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
 def markdown(runs: list[RunSignals], rows: list[dict], window: float, permutations: int) -> str:
     head = "| method | evaluation | checkpoint | evaluated success | " + " | ".join(SIGNALS) + " |"
     lines = [head, "|" + "---|" * (4 + len(SIGNALS))]
@@ -237,7 +241,7 @@ def markdown(runs: list[RunSignals], rows: list[dict], window: float, permutatio
               "centred on their method's mean, permuted inside each method):", "",
               "| signal | over all runs: rho (p), n | within methods: rho (p), n |", "|---|---|---|"]
     for row in rows:
-        cells = [f"{_f(rho)} ({'< 0.001' if p < 0.001 else f'{p:.3f}'}), {n}" if np.isfinite(rho) else f"- (a constant signal), {n}"
+        cells = [f"{_f(rho)} ({_p(p)}), {n}" if np.isfinite(rho) else f"- (a constant signal), {n}"
                  for rho, p, n in ((row["rho"], row["p"], row["n"]), (row["rho_within"], row["p_within"], row["n_within"]))]
         lines.append(f"| {row['signal']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -255,7 +259,8 @@ def figure(runs: list[RunSignals], rows: list[dict], path: Path) -> None:
             mine = [r for r in runs if r.run.label == m]
             ax.plot([100 * r.signals[s] for r in mine], [100 * r.tested for r in mine], "o", color=f"C{i % 10}",
                     label=m, ms=6)
-        ax.set_title(f"{s}: rho {_f(row['rho'])} (p {row['p']:.2f})", fontsize=10)
+        ax.set_title(f"{s}: rho {_f(row['rho'])} (p {_p(row['p'])})" if np.isfinite(row["rho"]) else f"{s}: constant",
+                     fontsize=10)
         ax.set_xlabel(f"{s} (%)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("evaluated success (%)")
