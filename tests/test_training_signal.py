@@ -99,3 +99,7 @@ def test_errors_name_the_problem(tmp_path, capsys):
     (tmp_path / "bad" / "policy.pt").write_bytes(b"r2")        # now r2's policy, but a progress.csv without success
     assert main([*good[:2], bad]) == 2
     assert "no column(s) success" in capsys.readouterr().err
+    ev = tmp_path / "r2" / "logs" / "eval.csv"
+    ev.write_text(ev.read_text().replace("heldout", "train"))
+    assert main(good) == 2
+    assert "no rows of split 'heldout'" in capsys.readouterr().err

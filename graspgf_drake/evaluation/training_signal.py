@@ -107,7 +107,12 @@ def training_signals(folder: Path, window: float) -> dict[str, float]:
     train_last = _window_success(progress, rows, last - window, last)
     train_first = _window_success(progress, rows, 0.0, window)
     ev_path = folder / "logs" / "eval.csv"
-    ev = sorted(_rows(ev_path, ("timesteps", "episodes", "successes")), key=lambda r: _num(ev_path, r, "timesteps"))
+    ev = _rows(ev_path, ("timesteps", "episodes", "successes"))
+    if "split" in ev[0]:  # the trainer's held-out checks are split "heldout"; other splits are not this signal
+        ev = [r for r in ev if r["split"] == "heldout"]
+        if not ev:
+            raise TrainingLogError(f"{ev_path}: no rows of split 'heldout'")
+    ev.sort(key=lambda r: _num(ev_path, r, "timesteps"))
     rates = []
     for r in ev:
         n = _num(ev_path, r, "episodes")
