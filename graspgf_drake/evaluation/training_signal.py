@@ -193,18 +193,17 @@ def spearman(x, y, groups=None, permutations: int = 20_000, seed: int = 0) -> tu
     return rho, float((1 + hits) / (1 + permutations))
 
 
-def within_methods(runs: list[RunSignals]) -> tuple[list[RunSignals], dict[str, float]]:
-    """The runs of methods with >= 2 runs, and each such method's mean evaluated success."""
-    by: dict[str, list[RunSignals]] = {}
+def within_methods(runs: list[RunSignals]) -> list[RunSignals]:
+    """The runs of methods with >= 2 runs (a method's only run has nothing to be compared with)."""
+    counts: dict[str, int] = {}
     for r in runs:
-        by.setdefault(r.run.label, []).append(r)
-    keep = [r for r in runs if len(by[r.run.label]) > 1]
-    return keep, {m: float(np.mean([r.tested for r in rs])) for m, rs in by.items() if len(rs) > 1}
+        counts[r.run.label] = counts.get(r.run.label, 0) + 1
+    return [r for r in runs if counts[r.run.label] > 1]
 
 
 def correlations(runs: list[RunSignals], permutations: int) -> list[dict]:
     y = np.array([r.tested for r in runs])
-    keep, _ = within_methods(runs)
+    keep = within_methods(runs)
     methods = [r.run.label for r in keep]
     out = []
     for s in SIGNALS:
