@@ -242,7 +242,8 @@ def markdown(runs: list[RunSignals], rows: list[dict], window: float, permutatio
                      + " | ".join(cells) + " |")
     lines += ["", "Signals and success in %. Spearman's rho of each signal with the evaluated success (training windows of "
               f"{window:.0f} agent steps); p: two-sided, {permutations} random permutations (within methods: values "
-              "centred on their method's mean, permuted inside each method):", "",
+              "centred on their method's mean and ranked together, so a method whose runs spread widely weighs more; "
+              "permuted inside each method):", "",
               "| signal | over all runs: rho (p), n | within methods: rho (p), n |", "|---|---|---|"]
     for row in rows:
         cells = [f"{_f(rho)} ({_p(p)}), {n}" if np.isfinite(rho) else f"- (a constant signal), {n}"
