@@ -24,6 +24,12 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def mid_ranks(values) -> np.ndarray:
+    """Ranks 1..n of ``values``, ties given their mean rank (scipy's ``rankdata``, method "average")."""
+    from scipy.stats import rankdata
+    return rankdata(np.asarray(values, float), method="average")
+
+
 def rank_sum_exact_p(a: list[float], b: list[float], max_splits: int = 2_000_000) -> float:
     """Two-sided exact p of the Wilcoxon-Mann-Whitney rank sum: do the values of ``a`` rank apart from ``b``'s?
 
@@ -40,12 +46,7 @@ def rank_sum_exact_p(a: list[float], b: list[float], max_splits: int = 2_000_000
     n, k = len(values), len(a)
     if math.comb(n, k) > max_splits:
         raise ValueError(f"rank_sum_exact_p: {math.comb(n, k)} splits of {n} values exceed {max_splits}")
-    order = np.argsort(values, kind="stable")
-    ranks = np.empty(n)
-    ranks[order] = np.arange(1, n + 1)
-    for v in np.unique(values):  # mid-ranks for ties
-        same = values == v
-        ranks[same] = ranks[same].mean()
+    ranks = mid_ranks(values)
     centre = k * (n + 1) / 2
     observed = abs(ranks[:k].sum() - centre)
     sums = np.fromiter((ranks[list(c)].sum() for c in itertools.combinations(range(n), k)), float)

@@ -40,6 +40,7 @@ import numpy as np
 from graspgf_drake.atomic_file import sha256
 from graspgf_drake.evaluation.compare import CompareError
 from graspgf_drake.evaluation.runs import Run, check_same_episodes, load_run
+from graspgf_drake.evaluation.stats import mid_ranks
 
 SIGNALS = ("train_last", "train_change", "heldout_last", "heldout_last3")
 
@@ -151,16 +152,9 @@ def load(text: str, window: float) -> RunSignals:
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
-    """Ranks 1..n with ties given their mean rank (values equal to 12 decimals are ties: centring k/n
-    fractions must not break a tie by float noise)."""
-    x = np.round(x, 12)
-    order = np.argsort(x, kind="mergesort")
-    r = np.empty(len(x))
-    r[order] = np.arange(1, len(x) + 1)
-    for v in np.unique(x):
-        tie = x == v
-        r[tie] = r[tie].mean()
-    return r
+    """Mid-ranks of ``x`` with values equal to 12 decimals as ties (centring k/n fractions must not
+    break a tie by float noise)."""
+    return mid_ranks(np.round(x, 12))
 
 
 def _pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
