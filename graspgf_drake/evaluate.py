@@ -457,7 +457,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="object splits (default: all three; none with --folder: only the folder)")
     ap.add_argument("--grasps", nargs="*", default=[], metavar="SPLIT=PATH",
                     help="grasp file of a split (default datasets/grasps/SPLIT.npz)")
-    ap.add_argument("--objects", type=int, default=None, help="only the first N objects of each split's file")
+    ap.add_argument("--objects", type=int, default=None, help="only the first N objects of each split's file "
+                                                               "(from --objects-from on)")
+    ap.add_argument("--objects-from", type=int, default=0, metavar="K",
+                    help="skip the first K objects of each split's file (0-based start), e.g. to test on objects "
+                         "no earlier evaluation used (default 0)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--rounds", type=int, default=5, help="visits of each object per seed (grasp r mod n)")
     ap.add_argument("--noise", nargs="+", type=float, default=[0.0], metavar="LEVEL",
@@ -537,8 +541,10 @@ def _report(args, out: Path, meta: dict, replays: list[Path]) -> Path:
                       + (f"; no verified grasp, not evaluated: {'; '.join(f'`{n}` ({why})' for n, why in missing.items())}"
                          if missing else ""))
     s = meta.get("settings", {})
+    start = s.get("objects_from") or 0
     header.append(f"- settings: seeds {s.get('seeds')}, rounds {s.get('rounds')}, objects per split "
-                  f"{s.get('objects') or 'all'}, test trajectory patterns, scenario `{s.get('scenario') or 'default'}`, "
+                  f"{s.get('objects') or 'all'}{f' from object {start} (0-based) of each file' if start else ''}, "
+                  f"test trajectory patterns, scenario `{s.get('scenario') or 'default'}`, "
                   f"close steps {s.get('close_steps')}")
     for inv in meta.get("invocations", []):
         if inv.get("episodes"):
@@ -635,6 +641,8 @@ def _main(args, argv) -> int:
             raise EvalError(f"{name} {v}: must be >= 1")
     if args.objects is not None and args.objects < 1:
         raise EvalError(f"--objects {args.objects}: must be >= 1")
+    if args.objects_from < 0:
+        raise EvalError(f"--objects-from {args.objects_from}: must be >= 0")
     if args.ray_address and args.backend != "ray":
         raise EvalError(f"--ray-address {args.ray_address}: only with --backend ray")
     if any(x < 0 for x in args.noise):
@@ -676,7 +684,8 @@ def _main(args, argv) -> int:
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
 
     # settings a resumed run must share (checked before a folder's grasp synthesis, which may take long)
-    settings = {"seeds": args.seeds, "rounds": args.rounds, "objects": args.objects, "close_steps": args.close_steps,
+    settings = {"seeds": args.seeds, "rounds": args.rounds, "objects": args.objects,
+                "objects_from": args.objects_from, "close_steps": args.close_steps,
                 "scenario": str(args.scenario) if args.scenario else None}
     old = json.loads(meta_path.read_text()) if meta_path.is_file() else None
     if old is not None:
@@ -684,6 +693,9 @@ def _main(args, argv) -> int:
             if old.get("settings", {}).get(k) != settings[k]:
                 raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
                                 f"{settings[k]!r}; use another --out or delete {out}")
+        if (old.get("settings", {}).get("objects_from") or 0) != args.objects_from:  # absent in older folders: 0
+            raise EvalError(f"{out}: its results were made from object {old['settings'].get('objects_from') or 0} "
+                            f"of each split, not --objects-from {args.objects_from}; use another --out or delete {out}")
 
     for pol in args.replace:  # checked here; the episodes move only once every other check has passed
         if pol not in checkpoints:
@@ -732,7 +744,12 @@ def _main(args, argv) -> int:
         names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
         if not names:
             raise EvalError(f"split {split}: {path} has no grasps")
-        datasets[split], objects[split] = ds, names[: args.objects]
+        start = args.objects_from
+        if start >= len(names):
+            raise EvalError(f"split {split}: --objects-from {start} skips all of its {len(names)} object(s) with "
+                            f"grasps in {path}")
+        stop = None if args.objects is None else start + args.objects
+        datasets[split], objects[split] = ds, names[start:stop]
         grasp_meta[split] = (str(path), digest)
         if split == FOLDER_SPLIT:
             for n in fnames:

@@ -291,6 +291,30 @@ def test_killed_evaluation_resumes_without_losing_or_repeating(quick_grasps, obj
     assert "episodes in the results file: 8" in text
 
 
+def test_objects_from_evaluates_only_the_later_objects(quick_grasps, object_cache, tmp_path, capsys):
+    """--objects-from K: objects K.. of the file (the ones an evaluation of the first K never saw), named in the
+    report; a folder made from another start is refused, and a start past the last object is one line."""
+    from graspgf_drake.grasps import dataset as dsio
+    ds = dsio.load(quick_grasps)
+    names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+    assert len(names) >= 2, "the quick set needs two objects with grasps for this test"
+    out = tmp_path / "eval"
+    common = ["--policies", "scripted", "--splits", "quick", "--grasps", f"quick={quick_grasps}", "--seeds", "0",
+              "--rounds", "1", "--workers", "1", "--cache-dir", str(object_cache), "--no-progress"]
+    rc, err = _cli(common + ["--objects-from", "1", "--objects", "1", "--out", str(out)], capsys)
+    assert rc == 0, err
+    records = load_records(out / "episodes.jsonl")
+    assert [r["object"] for r in records] == [names[1]]
+    assert "objects per split 1 from object 1 (0-based) of each file" in (out / "results.md").read_text()
+    rc, err = _cli(common + ["--objects", "1", "--out", str(out)], capsys)  # the same folder from object 0
+    assert rc == 1 and len(err.splitlines()) == 1 and "made from object 1 of each split, not --objects-from 0" in err
+    assert len(load_records(out / "episodes.jsonl")) == 1  # nothing added
+    rc, err = _cli(common + ["--objects-from", str(len(names)), "--out", str(tmp_path / "past")], capsys)
+    assert rc == 1 and len(err.splitlines()) == 1 and f"--objects-from {len(names)} skips all of its" in err
+    rc, err = _cli(common + ["--objects-from", "-1", "--out", str(tmp_path / "neg")], capsys)
+    assert rc == 1 and "--objects-from -1: must be >= 0" in err
+
+
 def test_move_policy_records_keeps_everything_else(tmp_path):
     from graspgf_drake.evaluation.store import move_policy_records
     path, aside = tmp_path / "episodes.jsonl", tmp_path / "aside.jsonl"
