@@ -8,7 +8,8 @@ import pytest
 from scipy.stats import spearmanr
 
 from graspgf_drake.atomic_file import sha256
-from graspgf_drake.evaluation.training_signal import main, spearman, training_signals
+from graspgf_drake.evaluation.stats import spearman
+from graspgf_drake.evaluation.training_signal import main, training_signals
 
 
 def _run(tmp_path, name, method, successes, train, heldout):

@@ -1,5 +1,5 @@
 """Statistics of episode records: per-seed means, mean +- std over seeds, Wilson intervals, intent, and an
-exact rank test between methods over their training runs."""
+exact rank test between methods over their training runs, and Spearman's rho with a permutation p."""
 
 from __future__ import annotations
 
@@ -28,6 +28,54 @@ def mid_ranks(values) -> np.ndarray:
     """Ranks 1..n of ``values``, ties given their mean rank (scipy's ``rankdata``, method "average")."""
     from scipy.stats import rankdata
     return rankdata(np.asarray(values, float), method="average")
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    """Mid-ranks of ``x`` with values equal to 12 decimals as ties (centring k/n fractions must not
+    break a tie by float noise)."""
+    return mid_ranks(np.round(x, 12))
+
+
+def _pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pearson correlation of ``a`` (n,) with each row of ``b`` (..., n); nan where either is constant."""
+    a = a - a.mean()
+    b = b - b.mean(axis=-1, keepdims=True)
+    den = np.sqrt((a * a).sum() * (b * b).sum(axis=-1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, (b * a).sum(axis=-1) / np.where(den > 0, den, 1.0), np.nan)
+
+
+def spearman(x, y, groups=None, permutations: int = 20_000, seed: int = 0) -> tuple[float, float]:
+    """Spearman's rho of x and y and its two-sided permutation p ((1 + #|rho*| >= |rho|) / (1 + P)).
+    With ``groups`` the permutations shuffle y only inside each group. (nan, nan) when x or y is constant."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if x.shape != y.shape or x.ndim != 1 or len(x) < 3:
+        raise ValueError(f"spearman needs two equal-length series of >= 3 values, got {x.shape} and {y.shape}")
+    rx, ry = _ranks(x), _ranks(y)
+    rho = float(_pearson(rx, ry[None])[0])
+    if not np.isfinite(rho):
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    groups = np.zeros(len(x), int) if groups is None else np.unique(np.asarray(groups), return_inverse=True)[1]
+    perm = np.tile(ry, (permutations, 1))
+    for g in np.unique(groups):
+        idx = np.flatnonzero(groups == g)
+        perm[:, idx] = rng.permuted(perm[:, idx], axis=1)
+    null = _pearson(rx, perm)
+    hits = np.sum(np.abs(np.nan_to_num(null, nan=0.0)) >= abs(rho) - 1e-12)
+    return rho, float((1 + hits) / (1 + permutations))
+
+
+def centred_within(values, groups) -> np.ndarray:
+    """``values`` minus the mean of their group (e.g. each run's success minus its method's mean over runs):
+    what is left is the spread inside the groups, to be compared across them."""
+    v, g = np.asarray(values, float), np.asarray(groups)
+    if v.shape != g.shape or v.ndim != 1:
+        raise ValueError(f"centred_within: values {v.shape} and groups {g.shape} must be one equal-length series")
+    out = v.copy()
+    for k in np.unique(g):
+        out[g == k] -= v[g == k].mean()
+    return out
 
 
 def rank_sum_exact_p(a: list[float], b: list[float], max_splits: int = 2_000_000) -> float:

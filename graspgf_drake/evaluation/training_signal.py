@@ -40,7 +40,7 @@ import numpy as np
 from graspgf_drake.atomic_file import sha256
 from graspgf_drake.evaluation.compare import CompareError
 from graspgf_drake.evaluation.runs import Run, check_same_episodes, load_run
-from graspgf_drake.evaluation.stats import mid_ranks
+from graspgf_drake.evaluation.stats import centred_within, spearman
 
 SIGNALS = ("train_last", "train_change", "heldout_last", "heldout_last3")
 
@@ -151,42 +151,6 @@ def load(text: str, window: float) -> RunSignals:
     return RunSignals(run, folder, training_signals(folder, window))
 
 
-def _ranks(x: np.ndarray) -> np.ndarray:
-    """Mid-ranks of ``x`` with values equal to 12 decimals as ties (centring k/n fractions must not
-    break a tie by float noise)."""
-    return mid_ranks(np.round(x, 12))
-
-
-def _pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pearson correlation of ``a`` (n,) with each row of ``b`` (..., n); nan where either is constant."""
-    a = a - a.mean()
-    b = b - b.mean(axis=-1, keepdims=True)
-    den = np.sqrt((a * a).sum() * (b * b).sum(axis=-1))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, (b * a).sum(axis=-1) / np.where(den > 0, den, 1.0), np.nan)
-
-
-def spearman(x, y, groups=None, permutations: int = 20_000, seed: int = 0) -> tuple[float, float]:
-    """Spearman's rho of x and y and its two-sided permutation p ((1 + #|rho*| >= |rho|) / (1 + P)).
-    With ``groups`` the permutations shuffle y only inside each group. (nan, nan) when x or y is constant."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if x.shape != y.shape or x.ndim != 1 or len(x) < 3:
-        raise ValueError(f"spearman needs two equal-length series of >= 3 values, got {x.shape} and {y.shape}")
-    rx, ry = _ranks(x), _ranks(y)
-    rho = float(_pearson(rx, ry[None])[0])
-    if not np.isfinite(rho):
-        return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    groups = np.zeros(len(x), int) if groups is None else np.asarray(groups)
-    perm = np.tile(ry, (permutations, 1))
-    for g in np.unique(groups):
-        idx = np.flatnonzero(groups == g)
-        perm[:, idx] = rng.permuted(perm[:, idx], axis=1)
-    null = _pearson(rx, perm)
-    hits = np.sum(np.abs(np.nan_to_num(null, nan=0.0)) >= abs(rho) - 1e-12)
-    return rho, float((1 + hits) / (1 + permutations))
-
-
 def within_methods(runs: list[RunSignals]) -> list[RunSignals]:
     """The runs of methods with >= 2 runs (a method's only run has nothing to be compared with)."""
     counts: dict[str, int] = {}
@@ -206,14 +170,9 @@ def correlations(runs: list[RunSignals], permutations: int) -> list[dict]:
         row = {"signal": s, "n": len(runs), "rho": rho, "p": p, "n_within": len(keep), "rho_within": float("nan"),
                "p_within": float("nan")}
         if len(keep) >= 3:
-            xw = np.array([r.signals[s] for r in keep])
-            yw = np.array([r.tested for r in keep])
-            for m in set(methods):
-                sel = np.array([mm == m for mm in methods])
-                xw[sel] -= xw[sel].mean()
-                yw[sel] -= yw[sel].mean()
-            row["rho_within"], row["p_within"] = spearman(xw, yw, groups=[sorted(set(methods)).index(m) for m in methods],
-                                                          permutations=permutations)
+            xw = centred_within([r.signals[s] for r in keep], methods)
+            yw = centred_within([r.tested for r in keep], methods)
+            row["rho_within"], row["p_within"] = spearman(xw, yw, groups=methods, permutations=permutations)
         out.append(row)
     return out
 
