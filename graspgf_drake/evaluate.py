@@ -460,8 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--objects", type=int, default=None, help="only the first N objects of each split's file "
                                                                "(from --objects-from on)")
     ap.add_argument("--objects-from", type=int, default=0, metavar="K",
-                    help="skip the first K objects of each split's file (0-based start), e.g. to test on objects "
-                         "no earlier evaluation used (default 0)")
+                    help="skip the first K objects of each split's file (0-based start; objects with grasps, "
+                         "counted as --objects counts them), e.g. to test on objects no earlier evaluation used "
+                         "(default 0)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--rounds", type=int, default=5, help="visits of each object per seed (grasp r mod n)")
     ap.add_argument("--noise", nargs="+", type=float, default=[0.0], metavar="LEVEL",
@@ -693,9 +694,10 @@ def _main(args, argv) -> int:
             if old.get("settings", {}).get(k) != settings[k]:
                 raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
                                 f"{settings[k]!r}; use another --out or delete {out}")
-        if (old.get("settings", {}).get("objects_from") or 0) != args.objects_from:  # absent in older folders: 0
-            raise EvalError(f"{out}: its results were made from object {old['settings'].get('objects_from') or 0} "
-                            f"of each split, not --objects-from {args.objects_from}; use another --out or delete {out}")
+        was_from = old.get("settings", {}).get("objects_from") or 0  # absent in older folders: 0
+        if was_from != args.objects_from:
+            raise EvalError(f"{out}: its results were made from object {was_from} of each split, not "
+                            f"--objects-from {args.objects_from}; use another --out or delete {out}")
 
     for pol in args.replace:  # checked here; the episodes move only once every other check has passed
         if pol not in checkpoints:
