@@ -31,7 +31,7 @@ import numpy as np
 
 from graspgf_drake.evaluation.compare import CompareError
 from graspgf_drake.evaluation.runs import Run, check_same_episodes, load_run
-from graspgf_drake.evaluation.stats import centred_within, spearman, wilson_interval
+from graspgf_drake.evaluation.stats import rho_over_and_within, wilson_interval
 
 
 @dataclass
@@ -85,21 +85,9 @@ def splits_of(pairs: list[Pair]) -> list[str | None]:
 def correlations(pairs: list[Pair], permutations: int) -> list[dict]:
     """Per split (and pooled): rho of the runs' success on the two sets over all runs and within methods."""
     labels = [p.label for p in pairs]
-    counts = {m: labels.count(m) for m in labels}
-    keep = [i for i, m in enumerate(labels) if counts[m] > 1]
-    rows = []
-    for split in splits_of(pairs):
-        x = np.array([p.rate("first", split) for p in pairs])
-        y = np.array([p.rate("second", split) for p in pairs])
-        rho, p = spearman(x, y, permutations=permutations)
-        row = {"split": split, "n": len(pairs), "rho": rho, "p": p, "n_within": len(keep),
-               "rho_within": float("nan"), "p_within": float("nan")}
-        if len(keep) >= 3:
-            groups = [labels[i] for i in keep]
-            row["rho_within"], row["p_within"] = spearman(centred_within(x[keep], groups), centred_within(y[keep], groups),
-                                                          groups=groups, permutations=permutations)
-        rows.append(row)
-    return rows
+    return [{"split": split, **rho_over_and_within([p.rate("first", split) for p in pairs],
+                                                   [p.rate("second", split) for p in pairs], labels, permutations)}
+            for split in splits_of(pairs)]
 
 
 def _pct(run: Run, split: str | None) -> str:

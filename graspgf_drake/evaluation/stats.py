@@ -78,6 +78,23 @@ def centred_within(values, groups) -> np.ndarray:
     return out
 
 
+def rho_over_and_within(x, y, groups, permutations: int = 20_000) -> dict:
+    """Spearman's rho of ``x`` and ``y`` (one value per run) over all runs, and within groups (methods): over the
+    runs of groups with 2 or more, each value minus its group's mean, permuted inside each group. Keys: n, rho,
+    p, n_within, rho_within, p_within (nan where fewer than 3 runs are in groups of 2 or more)."""
+    x, y, groups = np.asarray(x, float), np.asarray(y, float), np.asarray(groups)
+    rho, p = spearman(x, y, permutations=permutations)
+    labels, counts = np.unique(groups, return_counts=True)
+    keep = np.isin(groups, labels[counts > 1])
+    row = {"n": len(x), "rho": rho, "p": p, "n_within": int(keep.sum()), "rho_within": float("nan"),
+           "p_within": float("nan")}
+    if keep.sum() >= 3:
+        g = groups[keep]
+        row["rho_within"], row["p_within"] = spearman(centred_within(x[keep], g), centred_within(y[keep], g), groups=g,
+                                                      permutations=permutations)
+    return row
+
+
 def rank_sum_exact_p(a: list[float], b: list[float], max_splits: int = 2_000_000) -> float:
     """Two-sided exact p of the Wilcoxon-Mann-Whitney rank sum: do the values of ``a`` rank apart from ``b``'s?
 

@@ -40,7 +40,7 @@ import numpy as np
 from graspgf_drake.atomic_file import sha256
 from graspgf_drake.evaluation.compare import CompareError
 from graspgf_drake.evaluation.runs import Run, check_same_episodes, load_run
-from graspgf_drake.evaluation.stats import centred_within, spearman
+from graspgf_drake.evaluation.stats import rho_over_and_within
 
 SIGNALS = ("train_last", "train_change", "heldout_last", "heldout_last3")
 
@@ -151,30 +151,11 @@ def load(text: str, window: float) -> RunSignals:
     return RunSignals(run, folder, training_signals(folder, window))
 
 
-def within_methods(runs: list[RunSignals]) -> list[RunSignals]:
-    """The runs of methods with >= 2 runs (a method's only run has nothing to be compared with)."""
-    counts: dict[str, int] = {}
-    for r in runs:
-        counts[r.run.label] = counts.get(r.run.label, 0) + 1
-    return [r for r in runs if counts[r.run.label] > 1]
-
-
 def correlations(runs: list[RunSignals], permutations: int) -> list[dict]:
-    y = np.array([r.tested for r in runs])
-    keep = within_methods(runs)
-    methods = [r.run.label for r in keep]
-    out = []
-    for s in SIGNALS:
-        x = np.array([r.signals[s] for r in runs])
-        rho, p = spearman(x, y, permutations=permutations)
-        row = {"signal": s, "n": len(runs), "rho": rho, "p": p, "n_within": len(keep), "rho_within": float("nan"),
-               "p_within": float("nan")}
-        if len(keep) >= 3:
-            xw = centred_within([r.signals[s] for r in keep], methods)
-            yw = centred_within([r.tested for r in keep], methods)
-            row["rho_within"], row["p_within"] = spearman(xw, yw, groups=methods, permutations=permutations)
-        out.append(row)
-    return out
+    y = [r.tested for r in runs]
+    methods = [r.run.label for r in runs]
+    return [{"signal": s, **rho_over_and_within([r.signals[s] for r in runs], y, methods, permutations)}
+            for s in SIGNALS]
 
 
 def _f(v: float, digits: int = 2) -> str:
