@@ -3,6 +3,7 @@ resume, initialisation at the primitive, and the trained-policy path in the task
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import gymnasium as gym
@@ -399,3 +400,42 @@ def test_best_actor_keeps_the_best_evaluation_and_sets_a_killed_segments_aside(t
     assert json.loads((tmp_path / "best.discarded_after_15.json").read_text())["iteration"] == 20
     assert (tmp_path / "best_policy.discarded_after_15.pt").read_text() == "2"
     assert fresh.update(20, 2000, 1, 20) and (tmp_path / "best_policy.pt").read_text() == "3"
+
+
+# --- an actor that does not see the object cloud (network cpu_blind) ------------------------------
+BLIND = ResidualConfig(network=dataclasses.replace(NETWORKS["tiny"], actor_points=False))
+
+
+def test_blind_actor_ignores_the_points_and_its_critic_reads_them(tmp_path):
+    from graspgf_drake.residual.sb3_policy import export_actor, load_actor, traced_actor
+    assert NETWORKS["cpu_blind"].actor_points is False and NETWORKS["cpu"].actor_points is True
+    model = _tiny_ppo(BLIND)
+    model.learn(total_timesteps=20)  # an update: the actor's weights move off the primitive init
+    policy = model.policy
+    assert not any(k.startswith("mlp_extractor.actor.point") for k in policy.state_dict())
+    assert any(k.startswith("mlp_extractor.critic.point") for k in policy.state_dict())
+    x = torch.rand(4, BLIND.obs_dim) * 2 - 1
+    y = x.clone()
+    y[:, BLIND.state_dim:] = torch.rand(4, BLIND.obs_dim - BLIND.state_dim) * 2 - 1  # other clouds
+    mean = policy.mean_action(x)
+    assert mean.abs().sum() > 0
+    torch.testing.assert_close(policy.mean_action(y), mean, rtol=0, atol=0)
+    # the shortcut (no PointNet pass) is the distribution SB3 samples from
+    torch.testing.assert_close(policy.get_distribution(x).distribution.mean, mean)
+    with torch.no_grad():
+        assert not torch.allclose(policy.predict_values(x), policy.predict_values(y))
+        torch.testing.assert_close(traced_actor(policy, BLIND.obs_dim)(x[:1]), mean[:1], atol=1e-4, rtol=1e-4)
+    export_actor(policy, BLIND, tmp_path / "p.pt")
+    loaded, cfg, _ = load_actor(tmp_path / "p.pt")
+    assert cfg == BLIND and cfg.network.actor_points is False
+    torch.testing.assert_close(loaded.mean_action(x), mean, atol=2e-2, rtol=1e-2)  # fp16
+
+
+def test_blind_actor_starts_at_the_primitive_and_old_configs_see_points():
+    from graspgf_drake.residual.sb3_policy import make_policy
+    x = torch.rand(3, BLIND.obs_dim) * 2 - 1
+    ap = np.random.default_rng(2).uniform(-1, 1, (3, 18))
+    np.testing.assert_allclose(compose_action(make_policy(BLIND).mean_action(x).numpy(), ap, "full"), ap, atol=1e-6)
+    old = BLIND.to_dict()
+    del old["network"]["actor_points"]  # an export written before the field existed
+    assert ResidualConfig.from_dict(old).network.actor_points is True

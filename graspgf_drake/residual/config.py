@@ -24,7 +24,11 @@ HISTORY = 5
 
 @dataclass(frozen=True)
 class NetworkConfig:
-    """PointNet encoder (conv1d channels, max-pool) -> ``point_hidden``; state MLP; head MLP."""
+    """PointNet encoder (conv1d channels, max-pool) -> ``point_hidden``; state MLP; head MLP.
+
+    ``actor_points`` False: the actor branch sees the state only (joints, wrist history, a^p) and the
+    critic alone reads the point feature (an asymmetric actor-critic; the critic is not needed to act).
+    The actor then knows the object only through a^p and cannot learn shape-specific corrections."""
 
     points: int = 256
     channels: tuple[int, ...] = (64, 128, 256)
@@ -32,6 +36,7 @@ class NetworkConfig:
     state_hidden: tuple[int, ...] = (512, 512, 512)
     head_hidden: tuple[int, ...] = (512, 512)
     log_std_init: float = math.log(0.8)
+    actor_points: bool = True
 
 
 #: Named network sizes. ``cpu`` is the default chosen by measurement (docs in train.py --help and
@@ -42,6 +47,9 @@ NETWORKS = {
     # ~3x cheaper to learn than "cpu" (51 vs 158 ms per 64-minibatch on 1 thread, same run): for a fast env
     "small": NetworkConfig(points=256, channels=(32, 64, 128), point_hidden=256, state_hidden=(256, 256, 256),
                            head_hidden=(256, 256)),
+    # "cpu" with an actor that does not see the object cloud (the critic does): does the residual's
+    # shape-specific correction cost it on unseen categories? (docs/results/blind_actor/PLAN.md)
+    "cpu_blind": NetworkConfig(points=256, channels=(64, 128, 256), actor_points=False),
     "tiny": NetworkConfig(points=64, channels=(16, 32), point_hidden=32, state_hidden=(32,), head_hidden=(32,)),
 }
 

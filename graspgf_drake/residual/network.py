@@ -44,17 +44,30 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 
 
 class Branch(nn.Module):
-    """One of actor / critic: point feature and state, each through its MLP, concatenated, head MLP."""
+    """One of actor / critic: point feature and state, each through its MLP, concatenated, head MLP.
+    ``use_points`` False: no point MLP, the head reads the state MLP alone (the point feature is ignored)."""
 
-    def __init__(self, point_dim: int, state_dim: int, cfg: NetworkConfig):
+    def __init__(self, point_dim: int, state_dim: int, cfg: NetworkConfig, use_points: bool = True):
         super().__init__()
-        self.point = mlp([point_dim, cfg.point_hidden])
+        self.point = mlp([point_dim, cfg.point_hidden]) if use_points else None
         self.state = mlp([state_dim, *cfg.state_hidden])
-        self.head = mlp([cfg.point_hidden + cfg.state_hidden[-1], *cfg.head_hidden])
+        self.head = mlp([(cfg.point_hidden if use_points else 0) + cfg.state_hidden[-1], *cfg.head_hidden])
         self.out_dim = cfg.head_hidden[-1]
 
+    @property
+    def uses_points(self) -> bool:
+        return self.point is not None
+
     def forward(self, point_feature: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        if self.point is None:
+            return self.forward_state(state)
         return self.head(torch.cat([self.point(point_feature), self.state(state)], dim=-1))
+
+    def forward_state(self, state: torch.Tensor) -> torch.Tensor:
+        """A branch without points: the state alone (no point feature needs computing)."""
+        if self.point is not None:
+            raise RuntimeError("this branch reads the point feature")
+        return self.head(self.state(state))
 
 
 def split_obs(obs: torch.Tensor, state_dim: int, points: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -68,7 +81,7 @@ class ActorCriticTrunk(nn.Module):
         super().__init__()
         self.cfg, self.state_dim = cfg, state_dim
         self.encoder = PointNetEncoder(cfg.channels)
-        self.actor = Branch(self.encoder.out_dim, state_dim, cfg)
+        self.actor = Branch(self.encoder.out_dim, state_dim, cfg, use_points=cfg.actor_points)
         self.critic = Branch(self.encoder.out_dim, state_dim, cfg)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

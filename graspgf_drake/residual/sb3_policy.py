@@ -42,7 +42,7 @@ class ActorCriticBranches(nn.Module):
     def __init__(self, point_dim: int, config: ResidualConfig):
         super().__init__()
         self.point_dim = point_dim
-        self.actor = Branch(point_dim, config.state_dim, config.network)
+        self.actor = Branch(point_dim, config.state_dim, config.network, use_points=config.network.actor_points)
         self.critic = Branch(point_dim, config.state_dim, config.network)
         self.latent_dim_pi = self.latent_dim_vf = self.actor.out_dim
 
@@ -84,7 +84,11 @@ class ResidualActorCriticPolicy(ActorCriticPolicy):
                 self.action_net.bias.copy_(bias)
 
     def actor_output(self, obs: torch.Tensor) -> torch.Tensor:
-        """The deterministic network output (B, out_dim), with gradients (e.g. for behaviour cloning)."""
+        """The deterministic network output (B, out_dim), with gradients (e.g. for behaviour cloning).
+        An actor without points skips the PointNet (only the critic needs it)."""
+        actor = self.mlp_extractor.actor
+        if not actor.uses_points:
+            return self.action_net(actor.forward_state(obs[:, :self.residual_config.state_dim]))
         f = self.extract_features(obs, self.pi_features_extractor)
         return self.action_net(self.mlp_extractor.forward_actor(f))
 
@@ -149,9 +153,13 @@ class ActorMean(nn.Module):
         self.features = policy.pi_features_extractor
         self.actor = policy.mlp_extractor.actor
         self.point_dim = policy.mlp_extractor.point_dim
+        self.state_dim = policy.residual_config.state_dim
+        self.blind = not self.actor.uses_points
         self.action_net = policy.action_net
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.blind:  # the actor does not read the points: no PointNet pass
+            return self.action_net(self.actor.forward_state(obs[:, :self.state_dim]))
         f = self.features(obs)
         return self.action_net(self.actor(f[:, :self.point_dim], f[:, self.point_dim:]))
 

@@ -186,8 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--eval-every", type=int, default=10, help="iterations between held-out evaluations (0: never)")
     ap.add_argument("--eval-episodes", type=int, default=10)
     ap.add_argument("--checkpoint-every", type=int, default=5, help="iterations between checkpoints")
-    ap.add_argument("--network", choices=("cpu", "small", "released", "tiny"), default="cpu",
-                    help="cpu: PointNet 3-64-128-256 on 256 points, 512-wide MLPs (default); small: 3-32-64-128, "
+    ap.add_argument("--network", choices=("cpu", "cpu_blind", "small", "released", "tiny"), default="cpu",
+                    help="cpu: PointNet 3-64-128-256 on 256 points, 512-wide MLPs (default); cpu_blind: cpu with an "
+                         "actor that does not see the points (the critic does); small: 3-32-64-128, "
                          "256-wide (~3x cheaper learner); released: 3-64-128-512-1024 on 1024 points (GPU)")
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--baseline", choices=("ppo", "ppo_goal", "ilad"), default=None,

@@ -210,7 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--episodes", type=int, default=160, help="teacher episodes (50 samples each)")
     ap.add_argument("--close-steps", type=int, default=25, help="the gate: a^p over the last K ticks (primitive_timed's)")
     ap.add_argument("--noise", type=float, default=0.3, help="std of the noise added to the executed teacher output")
-    ap.add_argument("--network", choices=("cpu", "small", "released", "tiny"), default="cpu")
+    ap.add_argument("--network", choices=("cpu", "cpu_blind", "small", "released", "tiny"), default="cpu",
+                    help="the actor's network (graspgf_drake.residual.config.NETWORKS; cpu_blind: no points to the actor)")
     ap.add_argument("--no-scale", action="store_true", help="the ablation w/o a^s (a = a^p + a^r)")
     ap.add_argument("--no-residual", action="store_true", help="the ablation w/o a^r (a = a^p * a^s)")
     ap.add_argument("--ilad", action="store_true",
