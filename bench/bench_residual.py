@@ -6,7 +6,7 @@
    iteration of ``--envs`` x 50 steps (2 epochs of minibatches of 64).
 2. Policy tick at batch 1: a^p (the primitive, TorchScript) and the residual (observation vector +
    actor + composition, :class:`systems.residual_policy.ResidualPolicy`), p50 / p95 each and together
-   (target: <= 2 ms together).
+   (target: <= 2 ms together), for each of ``--tick-networks`` (``cpu_blind``'s actor skips the PointNet).
 3. a^p batched over B envs (the VecEnv path), per call.
 
     python bench/bench_residual.py [--threads 1] [--calls 500]
@@ -63,34 +63,37 @@ def learner(name: str, reps: int, envs: int) -> None:
           f"fwd+bwd+Adam per 64-minibatch {_pct(ts)}; learner {per_iter:.2f} s per iteration of {envs} envs x 50 steps")
 
 
-def tick_latency(calls: int) -> None:
+def tick_latency(calls: int, networks: list[str]) -> None:
     from graspgf_drake import hand_description as hd
-    from graspgf_drake.residual.config import ResidualConfig
+    from graspgf_drake.residual.config import NETWORKS, ResidualConfig
     from graspgf_drake.task.observation import Observation
     from systems.residual_policy import DEFAULT_PRIMITIVE, ResidualPolicy
-    pol = ResidualPolicy.at_initialisation(ResidualConfig(), DEFAULT_PRIMITIVE)
+    pols = {n: ResidualPolicy.at_initialisation(ResidualConfig(network=NETWORKS[n]), DEFAULT_PRIMITIVE) for n in networks}
     rng = np.random.default_rng(0)
     v = rng.normal(size=(1024, 3))
     cloud = 0.04 * v / np.linalg.norm(v, axis=1, keepdims=True) + np.array([0, 0, 0.05])
     pose = np.array([0, -0.12, 0.08, 0.7071068, 0.7071068, 0, 0])
     obs = Observation(joints=hd.open_hand(), underactuated=np.zeros(4), targets=hd.open_hand(), wrist_pose=pose,
                       wrist_history=np.tile(pose, (5, 1)), cloud=cloud, step=3)
-    pol.reset({"cloud": cloud})
-    prim = pol.primitive
+    for pol in pols.values():
+        pol.reset({"cloud": cloud})
+    prim = next(iter(pols.values())).primitive
 
     def ap():
         return prim(obs.joints, obs.cloud, obs.wrist_pose[:3], obs.wrist_pose[3:])
 
     obs.primitive_action = np.asarray(ap()).reshape(-1)
     t_ap = _times(ap, calls)
-    t_res = _times(lambda: pol(obs), calls)
+    print(f"batch 1: a^p {_pct(t_ap)}")
+    for name, pol in pols.items():
+        t_res = _times(lambda: pol(obs), calls)
 
-    def both():
-        obs.primitive_action = np.asarray(ap()).reshape(-1)
-        return pol(obs)
+        def both():
+            obs.primitive_action = np.asarray(ap()).reshape(-1)
+            return pol(obs)
 
-    t_both = _times(both, calls)
-    print(f"batch 1: a^p {_pct(t_ap)}; residual {_pct(t_res)}; a^p + residual {_pct(t_both)} (target <= 2 ms)")
+        t_both = _times(both, calls)
+        print(f"batch 1, network {name}: residual {_pct(t_res)}; a^p + residual {_pct(t_both)} (target <= 2 ms)")
     for b in (2, 8, 16):
         clouds = np.repeat(cloud[None], b, 0) + rng.normal(scale=1e-3, size=(b, 1, 3))
         joints, poses = np.tile(obs.joints, (b, 1)), np.tile(pose, (b, 1))
@@ -105,13 +108,14 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=500)
     ap.add_argument("--reps", type=int, default=20, help="minibatches per network")
     ap.add_argument("--envs", type=int, default=100, help="envs per PPO iteration for the per-iteration estimate")
-    ap.add_argument("--networks", nargs="+", default=["cpu", "small", "released"])
+    ap.add_argument("--networks", nargs="+", default=["cpu", "small", "released"], help="networks whose learner is timed")
+    ap.add_argument("--tick-networks", nargs="+", default=["cpu", "cpu_blind"], help="networks whose policy tick is timed")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} thread(s)")
     for name in args.networks:
         learner(name, args.reps, args.envs)
-    tick_latency(args.calls)
+    tick_latency(args.calls, args.tick_networks)
 
 
 if __name__ == "__main__":
