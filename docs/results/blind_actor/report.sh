@@ -12,8 +12,8 @@ for s in 1 2 3; do
   first+=("ours (full)=docs/results/residual_120_warm120_s$s:residual"); fresh+=("ours (full)=$F/residual_120_warm120_s$s:residual")
 done
 for run in "${blind[@]}"; do
-  [ -f $B/first/$run/episodes.jsonl ] && first+=("ours, blind actor=$B/first/$run:residual")
-  [ -f $B/fresh/$run/episodes.jsonl ] && fresh+=("ours, blind actor=$B/fresh/$run:residual")
+  [ -f $B/first/$run/results.md ] && first+=("ours, blind actor=$B/first/$run:residual")
+  [ -f $B/fresh/$run/results.md ] && fresh+=("ours, blind actor=$B/fresh/$run:residual")
 done
 first+=("time-gated primitive (no learning)=docs/results:primitive_timed")
 fresh+=("time-gated primitive (no learning)=$F/main:primitive_timed")
@@ -22,8 +22,9 @@ python -m graspgf_drake.evaluation.runs "${fresh[@]}" --out $B/runs_fresh > /dev
 echo "B2: each blind run against the time-gated primitive (paired; only this / only the gate)"
 for run in "${blind[@]}"; do
   for set in first fresh; do
-    [ -f $B/$set/$run/episodes.jsonl ] || continue
+    [ -f $B/$set/$run/results.md ] || continue
     gate=$([ $set = first ] && echo docs/results:primitive_timed || echo $F/main:primitive_timed)
-    echo "$run $set:"; python -m graspgf_drake.evaluation.compare $B/$set/$run:residual $gate | grep "^| " | tail -n +3
+    echo "$run $set:"; python -m graspgf_drake.evaluation.compare $B/$set/$run:residual $gate | grep "^| " | tail -n +2
   done
 done
+python docs/results/blind_actor/failures.py > /dev/null
