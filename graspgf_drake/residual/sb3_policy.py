@@ -84,18 +84,24 @@ class ResidualActorCriticPolicy(ActorCriticPolicy):
                 self.action_net.bias.copy_(bias)
 
     def actor_output(self, obs: torch.Tensor) -> torch.Tensor:
-        """The deterministic network output (B, out_dim), with gradients (e.g. for behaviour cloning).
-        An actor without points skips the PointNet (only the critic needs it)."""
-        actor = self.mlp_extractor.actor
-        if not actor.uses_points:
-            return self.action_net(actor.forward_state(obs[:, :self.residual_config.state_dim]))
-        f = self.extract_features(obs, self.pi_features_extractor)
-        return self.action_net(self.mlp_extractor.forward_actor(f))
+        """The deterministic network output (B, out_dim), with gradients (e.g. for behaviour cloning)."""
+        return actor_mean(lambda o: self.extract_features(o, self.pi_features_extractor), self.mlp_extractor.actor,
+                          self.action_net, self.mlp_extractor.point_dim, self.residual_config.state_dim, obs)
 
     @torch.inference_mode()
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic network output (B, out_dim), without SB3's numpy round trip."""
         return self.actor_output(obs)
+
+
+def actor_mean(features, actor: nn.Module, action_net: nn.Module, point_dim: int, state_dim: int,
+               obs: torch.Tensor) -> torch.Tensor:
+    """The actor's deterministic output for ``obs``: ``features`` (the PointNet feature, then the state), the
+    actor branch, ``action_net``. An actor without points skips the PointNet pass (only the critic needs it)."""
+    if not actor.uses_points:
+        return action_net(actor.forward_state(obs[:, :state_dim]))
+    f = features(obs)
+    return action_net(actor(f[:, :point_dim], f[:, point_dim:]))
 
 
 ACTOR_FORMAT = "graspgf_residual_actor_v1"
@@ -154,14 +160,10 @@ class ActorMean(nn.Module):
         self.actor = policy.mlp_extractor.actor
         self.point_dim = policy.mlp_extractor.point_dim
         self.state_dim = policy.residual_config.state_dim
-        self.blind = not self.actor.uses_points
         self.action_net = policy.action_net
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        if self.blind:  # the actor does not read the points: no PointNet pass
-            return self.action_net(self.actor.forward_state(obs[:, :self.state_dim]))
-        f = self.features(obs)
-        return self.action_net(self.actor(f[:, :self.point_dim], f[:, self.point_dim:]))
+        return actor_mean(self.features, self.actor, self.action_net, self.point_dim, self.state_dim, obs)
 
 
 def traced_actor(policy: ResidualActorCriticPolicy, obs_dim: int):

@@ -21,14 +21,10 @@ SETS = {
 lines = ["| set | policy | split | episodes | failures | knocked | never rose | dropped |", "|---|---|---|---|---|---|---|---|"]
 for name, groups in SETS.items():
     for label, runs in groups.items():
-        total: dict[str, dict] = {}
-        for path, method in runs:
-            recs = [r for r in load_records(Path(path) / "episodes.jsonl") if r["method"] == method]
-            for (_, split), c in failure_modes(recs).items():
-                t = total.setdefault(split, dict.fromkeys(c, 0))
-                for k, v in c.items():
-                    t[k] += v
-        for split, c in total.items():
+        # one method label per group, so failure_modes over every run's records sums the runs
+        recs = [{**r, "method": label} for path, method in runs
+                for r in load_records(Path(path) / "episodes.jsonl") if r["method"] == method]
+        for (_, split), c in failure_modes(recs).items():
             lines.append(f"| {name} | {label} | {split} | {c['episodes']} | {c['failures']} | {c['knocked']} | "
                          f"{c['never_rose']} | {c['dropped']} |")
 Path(B, "failures.txt").write_text("\n".join(lines) + "\n")
