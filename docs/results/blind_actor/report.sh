@@ -19,6 +19,7 @@ first+=("time-gated primitive (no learning)=docs/results:primitive_timed")
 fresh+=("time-gated primitive (no learning)=$F/main:primitive_timed")
 python -m graspgf_drake.evaluation.runs "${first[@]}" --out $B/runs_first > /dev/null
 python -m graspgf_drake.evaluation.runs "${fresh[@]}" --out $B/runs_fresh > /dev/null
+{
 echo "B2: each blind run against the time-gated primitive (paired; only this / only the gate)"
 for run in "${blind[@]}"; do
   for set in first fresh; do
@@ -27,4 +28,5 @@ for run in "${blind[@]}"; do
     echo "$run $set:"; python -m graspgf_drake.evaluation.compare $B/$set/$run:residual $gate | grep "^| " | tail -n +2
   done
 done
+} > $B/paired_vs_gate.txt
 python docs/results/blind_actor/failures.py > /dev/null
