@@ -25,6 +25,7 @@ PRIMITIVE_CHECKPOINT = CHECKPOINTS_DIR / "graspgf_primitive_1592.pt"
 #: checkpoints/residual/ (their MANIFEST.md).
 LEARNED_CHECKPOINTS = {
     "residual": CHECKPOINTS_DIR / "residual_120_warm120" / "policy.pt",
+    "residual_timed": CHECKPOINTS_DIR / "residual_120_warm120" / "policy.pt",  # the same actor, gated at tick 25
     "ppo": CHECKPOINTS_DIR / "residual_120_ppo" / "policy.pt",
     "ppo_goal": CHECKPOINTS_DIR / "residual_120_ppo_goal" / "policy.pt",
     "no_scale": CHECKPOINTS_DIR / "residual_120_no_scale" / "policy.pt",

@@ -3,8 +3,9 @@
 ``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
 ``primitive``: a^p every tick (the paper's "w/o RL"); ``primitive_timed``: a^p over the last
 ``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
-residual policy on a^p (GraspGF's full method); ``ppo`` / ``ppo_goal`` / ``ilad``: the learned baselines
-(``ilad``: PPO with behaviour cloning of the scripted closer's demonstrations) and ``no_scale`` /
+residual policy on a^p (GraspGF's full method); ``residual_timed``: the same actor with
+``primitive_timed``'s "when" (its action 0 before the last ``close_steps`` ticks; ours); ``ppo`` /
+``ppo_goal`` / ``ilad``: the learned baselines (``ilad``: PPO with behaviour cloning of the scripted closer's demonstrations) and ``no_scale`` /
 ``no_residual``: the ablations w/o a^s and w/o a^r. Each learned one runs
 ``residual_checkpoint`` if given, else its committed file (``model_paths.LEARNED_CHECKPOINTS``). A
 learned checkpoint holds its mode (ResidualConfig.mode); loading it under another policy's name is
@@ -18,13 +19,13 @@ from pathlib import Path
 from graspgf_drake.task.config import TaskConfig
 from graspgf_drake.task.scripted import CloseToJoints
 
-LEARNED = ("residual", "ppo", "ppo_goal", "ilad", "no_scale", "no_residual")
+LEARNED = ("residual", "residual_timed", "ppo", "ppo_goal", "ilad", "no_scale", "no_residual")
 POLICIES = ("scripted", "primitive", "primitive_timed") + LEARNED
 
 
 def learned_mode(kind: str) -> str:
     """The ResidualConfig.mode a learned policy's checkpoint must hold (``residual``: GraspGF's full method)."""
-    return "full" if kind == "residual" else kind
+    return "full" if kind in ("residual", "residual_timed") else kind
 
 
 def learned_checkpoint(kind: str) -> Path:
@@ -54,7 +55,8 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
         path = residual_checkpoint or learned_checkpoint(kind)
         if not Path(path).exists():
             raise FileNotFoundError(f"policy {kind!r}: no checkpoint {path} (python -m graspgf_drake.residual.train)")
-        policy = ResidualPolicy.from_checkpoint(path, checkpoint)  # default: the primitive it was trained on
+        start = horizon - close_steps if kind == "residual_timed" else None  # None: the checkpoint's own
+        policy = ResidualPolicy.from_checkpoint(path, checkpoint, start_step=start)  # default: its primitive
         if policy.config.mode != learned_mode(kind):
             raise ValueError(f"policy {kind!r}: {path} holds a {policy.config.mode!r} policy, not "
                              f"{learned_mode(kind)!r}; run it as --policy "

@@ -9,6 +9,9 @@ composes a = clip(a^p * a^s + a^r, -1, 1) (:func:`graspgf_drake.residual.composi
 The baselines (``ppo``, ``ppo_goal``) have no primitive; ``ppo_goal`` reads J* from the reset info.
 
 Outside a Diagram (``obs.primitive_action`` is None) it computes a^p itself.
+
+Before ``start_step`` (the checkpoint's :attr:`ResidualConfig.start_step`, or one given: ``residual_timed``
+runs a full-method actor with the time-gated primitive's gate) the action is 0 and the actor is not run.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import torch
 
 from graspgf_drake import hand_description as hd
 from graspgf_drake.residual.composition import compose_action
-from graspgf_drake.residual.config import ResidualConfig
+from graspgf_drake.residual.config import N_ACT, ResidualConfig
 from graspgf_drake.model_paths import LEARNED_CHECKPOINTS, PRIMITIVE_CHECKPOINT
 from graspgf_drake.residual.observation import build_obs, draw_subset
 from graspgf_drake.residual.sb3_policy import load_actor, make_policy, traced_actor
@@ -39,9 +42,13 @@ def primitive_of(residual_checkpoint: str | Path) -> Path:
 
 
 class ResidualPolicy:
-    def __init__(self, policy, config: ResidualConfig, primitive=None, seed: int = 0, jit: bool = True):
+    def __init__(self, policy, config: ResidualConfig, primitive=None, seed: int = 0, jit: bool = True,
+                 start_step: int | None = None):
         if config.uses_primitive and primitive is None:
             raise ValueError(f"a {config.mode!r} residual policy needs the GraspGF primitive")
+        self.start_step = config.start_step if start_step is None else int(start_step)
+        if not 0 <= self.start_step < config.horizon:
+            raise ValueError(f"start_step {self.start_step}: expected a tick in [0, horizon {config.horizon})")
         self.policy = policy.eval()
         # batch-1 actor: a frozen trace (the weights are fixed; build a new ResidualPolicy after training)
         self._actor = traced_actor(self.policy, config.obs_dim) if jit else None
@@ -53,11 +60,11 @@ class ResidualPolicy:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path = DEFAULT_RESIDUAL, primitive_checkpoint: str | Path | None = None,
-                        seed: int = 0) -> "ResidualPolicy":
-        """``primitive_checkpoint`` default: :func:`primitive_of` ``path``."""
+                        seed: int = 0, start_step: int | None = None) -> "ResidualPolicy":
+        """``primitive_checkpoint`` default: :func:`primitive_of` ``path``; ``start_step`` default: the checkpoint's."""
         policy, cfg, _ = load_actor(path)
         prim = primitive_checkpoint or primitive_of(path)
-        return cls(policy, cfg, _load_primitive(prim) if cfg.uses_primitive else None, seed=seed)
+        return cls(policy, cfg, _load_primitive(prim) if cfg.uses_primitive else None, seed=seed, start_step=start_step)
 
     @classmethod
     def at_initialisation(cls, config: ResidualConfig | None = None, primitive_checkpoint=DEFAULT_PRIMITIVE,
@@ -82,6 +89,8 @@ class ResidualPolicy:
     def __call__(self, obs: Observation) -> np.ndarray:
         if self._subset is None:
             self.reset({"cloud": obs.cloud})
+        if obs.step < self.start_step:  # a fixed "when": the fingers hold their targets
+            return np.zeros(N_ACT)
         ap = self.primitive_action(obs) if self.config.uses_primitive else None
         if self.config.mode == "ppo_goal":
             if self._goal is None:

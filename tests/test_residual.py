@@ -439,3 +439,15 @@ def test_blind_actor_starts_at_the_primitive_and_old_configs_see_points():
     old = BLIND.to_dict()
     del old["network"]["actor_points"]  # an export written before the field existed
     assert ResidualConfig.from_dict(old).network.actor_points is True
+
+
+def test_start_step_is_validated_and_old_configs_have_none():
+    """ResidualConfig.start_step: a tick in [0, horizon); dicts written before the field load ungated."""
+    cfg = ResidualConfig(start_step=25)
+    assert ResidualConfig.from_dict(cfg.to_dict()).start_step == 25
+    old = ResidualConfig().to_dict()
+    del old["start_step"]
+    assert ResidualConfig.from_dict(old).start_step == 0
+    for bad in (-1, 50):
+        with pytest.raises(ValueError, match=f"start_step {bad}"):
+            ResidualConfig(start_step=bad)

@@ -223,3 +223,94 @@ def test_primitive_in_workers_matches_the_batched_one(spec, one_grasp):
     a, b = main_env.reset(), work_env.reset()
     assert work_env.primitive_calls == 0
     np.testing.assert_allclose(a[0, 57:75], b[0, 57:75], atol=1e-4)
+
+
+def test_a_gated_residual_holds_until_its_start_step_then_acts(spec, tmp_path):
+    """start_step (a fixed "when"): the action is 0 before it and the actor's after; at initialisation the
+    gated full method is the time-gated primitive, episode for episode. A gated checkpoint keeps its gate;
+    ``residual_timed`` puts primitive_timed's gate on an ungated full-method checkpoint."""
+    import dataclasses
+
+    from graspgf_drake.residual.sb3_policy import export_actor
+    from systems.policies import make_policy
+    obj, s = spec
+    init = ResidualPolicy.at_initialisation(ResidualConfig())
+    res = Recording(init.policy, init.config, init.primitive, start_step=4)
+    ep = _run(res, obj, s, ticks=8)
+    assert ep.gd.policy_system.calls == 8
+    for tick, (ap, a) in enumerate(res.seen):
+        np.testing.assert_array_equal(a, 0.0) if tick < 4 else np.testing.assert_allclose(a, np.clip(ap, -1, 1),
+                                                                                          atol=1e-6)
+    timed = _run(GraspGFPrimitivePolicy(init.primitive.model, start_step=4), obj, s, ticks=8)
+    np.testing.assert_allclose(ep.observation().joints, timed.observation().joints, atol=1e-9)
+    with pytest.raises(ValueError, match="start_step 50"):
+        ResidualPolicy(init.policy, init.config, init.primitive, start_step=50)
+
+    ungated, gated = tmp_path / "ungated.pt", tmp_path / "gated.pt"
+    export_actor(init.policy, init.config, ungated)
+    export_actor(init.policy, dataclasses.replace(init.config, start_step=7), gated)
+    assert make_policy("residual", DEFAULT_PRIMITIVE, residual_checkpoint=ungated).start_step == 0
+    assert make_policy("residual_timed", DEFAULT_PRIMITIVE, residual_checkpoint=ungated).start_step == 25
+    assert make_policy("residual_timed", DEFAULT_PRIMITIVE, close_steps=10, residual_checkpoint=ungated).start_step == 40
+    assert make_policy("residual", DEFAULT_PRIMITIVE, residual_checkpoint=gated).start_step == 7  # its own
+
+
+def test_hold_until_wrapper_and_the_gated_vec_env(spec, one_grasp):
+    """The env plays the ticks before the gate itself: reset returns tick start_step with the fingers where a
+    zero action leaves them, the agent decides the rest of the horizon, and a gated config on workers that
+    do not hold is refused (it would pay r_sim on the wrong ticks)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graspgf_drake.residual.config import NETWORKS
+    from graspgf_drake.residual.env_wrappers import HoldUntilWrapper
+    from graspgf_drake.residual.vec_env import ResidualVecEnv
+    from systems.grasp_env import GraspEnv
+    obj, s = spec
+    ds = one_grasp(obj, s.goal_joints)
+    horizon = Scenario().task.horizon
+    plain, held = GraspEnv(ds, {OBJ: obj}), HoldUntilWrapper(GraspEnv(ds, {OBJ: obj}), 40)
+    o0, _ = plain.reset(seed=5)
+    for _ in range(40):
+        o_plain, *_ = plain.step(np.zeros(18, np.float32))
+    o_held, info = held.reset(seed=5)  # the same episode, its first 40 ticks played inside reset
+    assert held.unwrapped.episode.ticks == 40 and info["object"] == OBJ
+    np.testing.assert_allclose(o_held["progress"], 40 / horizon)
+    for k in ("joints", "wrist_history", "cloud"):
+        np.testing.assert_allclose(o_held[k], o_plain[k], atol=1e-9, err_msg=k)
+    with pytest.raises(ValueError, match="start_step 50"):
+        HoldUntilWrapper(plain, horizon)
+
+    cfg = ResidualConfig(network=NETWORKS["tiny"], start_step=40)
+    prim = ResidualPolicy.at_initialisation(ResidualConfig()).primitive
+    env = ResidualVecEnv(DummyVecEnv([lambda: HoldUntilWrapper(GraspEnv(ds, {OBJ: obj}), 40)]), cfg, prim)
+    env.reset()
+    assert env.ticks[0] == 40
+    hold = np.concatenate([np.zeros(18), np.zeros(18)])[None]
+    decisions, done = 0, False
+    while not done:
+        _, r, d, info = env.step(hold)
+        decisions, done = decisions + 1, bool(d[0])
+    assert decisions == horizon - 40 and "is_success" in info[0]
+    assert env.ticks[0] == 40  # the next episode begins at the gate too
+    with pytest.raises(RuntimeError, match="HoldUntilWrapper"):
+        ResidualVecEnv(DummyVecEnv([lambda: GraspEnv(ds, {OBJ: obj})]), cfg, prim).reset()
+
+
+def test_train_cli_with_a_gate(spec, one_grasp, object_cache, tmp_path):
+    """--start-step: the run learns on held workers, its checkpoint keeps the gate and loads gated; an actor
+    continued under another gate takes this run's; a gate outside the horizon is a usage error."""
+    import json
+
+    from graspgf_drake.residual.train import main
+    obj, s = spec
+    data = dsio.save(one_grasp(obj, s.goal_joints), tmp_path / "g.npz")
+    common = ["--data", str(data), "--cache-dir", str(object_cache), "--n-envs", "1", "--vec", "dummy",
+              "--network", "tiny", "--eval-every", "0", "--no-progress", "--holdout-objects", "0", "--n-steps", "5", "--batch-size", "5"]
+    assert main(common + ["--out", str(tmp_path / "a"), "--start-step", "45", "--total-steps", "10"]) == 0
+    assert json.loads((tmp_path / "a" / "run.json").read_text())["config"]["start_step"] == 45
+    assert ResidualPolicy.from_checkpoint(tmp_path / "a" / "policy.pt").start_step == 45
+    assert main(common + ["--out", str(tmp_path / "b"), "--init-actor", str(tmp_path / "a" / "policy.pt"),
+                          "--start-step", "40", "--total-steps", "10", "--n-steps", "10"]) == 0
+    assert ResidualPolicy.from_checkpoint(tmp_path / "b" / "policy.pt").start_step == 40
+    with pytest.raises(SystemExit, match="start_step 50"):
+        main(common + ["--out", str(tmp_path / "c"), "--start-step", "50"])

@@ -9,6 +9,11 @@ Modes (``mode``):
   ``ilad``         a = out, observation and reward as ``ppo``; learned from demonstrations of the scripted
                    closer, then by PPO with a decaying behaviour-cloning term (the paper's ILAD baseline;
                    graspgf_drake.residual.demonstrations)
+
+``start_step`` > 0 (ours, not the paper's): the policy acts from that tick on and the action is 0 before it,
+the time-gated primitive's fixed "when" (``primitive_timed``). Trained so, the env plays the ticks before it
+with a zero action (no agent decision, :class:`.env_wrappers.HoldUntilWrapper`), so PPO learns only the
+"how" after the gate; the checkpoint keeps it, and every entry point runs such a policy gated.
 """
 
 from __future__ import annotations
@@ -88,10 +93,13 @@ class ResidualConfig:
     action_scale: float = 0.05
     horizon: int = 50
     init_at_primitive: bool = True   # a^s = 1, a^r = 0 at initialisation (zero last layer + offset)
+    start_step: int = 0              # the first tick the policy acts (0 before: a fixed "when"); 0: every tick
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"mode {self.mode!r}; expected one of {MODES}")
+        if not 0 <= self.start_step < self.horizon:
+            raise ValueError(f"start_step {self.start_step}: expected a tick in [0, horizon {self.horizon})")
 
     @property
     def uses_primitive(self) -> bool:
@@ -130,4 +138,4 @@ class ResidualConfig:
                 net[k] = tuple(net[k])
         return cls(mode=d.get("mode", "full"), network=NetworkConfig(**net), reward=RewardConfig(**d.get("reward", {})),
                    action_scale=d.get("action_scale", 0.05), horizon=d.get("horizon", 50),
-                   init_at_primitive=d.get("init_at_primitive", True))
+                   init_at_primitive=d.get("init_at_primitive", True), start_step=int(d.get("start_step", 0)))

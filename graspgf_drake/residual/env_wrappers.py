@@ -4,6 +4,10 @@ typing: this library layer does not import ``systems``).
 :class:`TaskInfoWrapper` adds what the baselines' dense rewards need to ``info`` on every step:
 ``fingertip_distance`` (mean over the 5 fingertips of the distance to the nearest point of the
 object cloud moved with the object, m). Off by default (it costs a forward-kinematics call).
+
+:class:`HoldUntilWrapper` plays an episode's first ``start_step`` ticks with a zero action inside ``reset``: a
+fixed "when" (:attr:`graspgf_drake.residual.config.ResidualConfig.start_step`), so the agent decides only the
+ticks after it and PPO gets no samples whose action changes nothing.
 """
 
 from __future__ import annotations
@@ -81,3 +85,33 @@ class PrimitiveObsWrapper(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         return self._add(obs), reward, terminated, truncated, info
+
+
+class HoldUntilWrapper(gym.Wrapper):
+    """``reset`` returns the observation at tick ``start_step``, the ticks before it played with a zero action
+    (the fingers held at their targets, as ``primitive_timed`` does before its gate). An episode that ends
+    during them (the plant diverged: the task env's ``simulation_failed``) is replaced by a new one, at most
+    ``max_retries`` times, and counted in ``held_failures``."""
+
+    def __init__(self, env: gym.Env, start_step: int, max_retries: int = 10):
+        super().__init__(env)
+        horizon = env.unwrapped.task.horizon
+        if not 0 <= start_step < horizon:
+            raise ValueError(f"start_step {start_step}: expected a tick in [0, horizon {horizon})")
+        self.start_step, self.max_retries = int(start_step), int(max_retries)
+        self.held_failures = 0
+
+    def reset(self, **kwargs):
+        zero = np.zeros(self.env.action_space.shape, dtype=np.float32)
+        for _ in range(self.max_retries + 1):
+            obs, info = self.env.reset(**kwargs)
+            kwargs.pop("seed", None)  # a retry draws the next episode, not the same one again
+            for _ in range(self.start_step):
+                obs, _, terminated, truncated, step_info = self.env.step(zero)
+                if terminated or truncated:
+                    self.held_failures += 1
+                    break
+            else:
+                return obs, info
+        raise RuntimeError(f"HoldUntilWrapper: {self.max_retries + 1} episodes in a row ended before tick "
+                           f"{self.start_step} ({step_info.get('simulation_failed', 'no reason given')})")

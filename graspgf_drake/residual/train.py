@@ -53,21 +53,24 @@ class EnvFactory:
     """Picklable: builds one worker's GraspEnv (its own objects) wrapped for the residual trainer."""
 
     def __init__(self, data: str, names: list[str], cache_dir: str, seed: int, fingertip_distance: bool,
-                 pattern_split: str, scenario: str | None, primitive_checkpoint: str | None = None):
+                 pattern_split: str, scenario: str | None, primitive_checkpoint: str | None = None,
+                 start_step: int = 0):
         self.data, self.names, self.cache_dir, self.seed = data, names, cache_dir, seed
         self.fingertip_distance, self.pattern_split, self.scenario = fingertip_distance, pattern_split, scenario
-        self.primitive_checkpoint = primitive_checkpoint
+        self.primitive_checkpoint, self.start_step = primitive_checkpoint, start_step
 
     def __call__(self):
         import torch
         torch.set_num_threads(1)
-        from graspgf_drake.residual.env_wrappers import PrimitiveObsWrapper, TaskInfoWrapper
+        from graspgf_drake.residual.env_wrappers import HoldUntilWrapper, PrimitiveObsWrapper, TaskInfoWrapper
         from graspgf_drake.scenario import load_scenario
         from systems.grasp_env import make_env_fn
         scenario = load_scenario(Path(self.scenario) if self.scenario else None)
         env = make_env_fn(self.data, self.names, self.cache_dir, self.seed, scenario=scenario,
                           pattern_split=self.pattern_split, max_cached_diagrams=max(8, len(self.names)))()
         env = TaskInfoWrapper(env, fingertip_distance=self.fingertip_distance)
+        if self.start_step:
+            env = HoldUntilWrapper(env, self.start_step)
         return PrimitiveObsWrapper(env, self.primitive_checkpoint) if self.primitive_checkpoint else env
 
 
@@ -78,13 +81,14 @@ def split_objects(names: list[str], n: int) -> list[list[str]]:
 
 
 def make_vec_env(data: str, names: list[str], n_envs: int, args, seed: int, pattern_split: str, fingertip: bool,
-                 primitive_checkpoint: str | None = None):
+                 primitive_checkpoint: str | None = None, start_step: int = 0):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from systems.vec_envs import checked_subproc_vec_env
     groups = split_objects(names, n_envs)
     fns = [EnvFactory(data, groups[i % len(groups)], str(args.cache_dir), seed + 1000 * i, fingertip, pattern_split,
-                      str(args.scenario) if args.scenario else None, primitive_checkpoint) for i in range(n_envs)]
+                      str(args.scenario) if args.scenario else None, primitive_checkpoint, start_step)
+           for i in range(n_envs)]
     if args.vec == "ray" or args.ray_address:  # Ray actors (local Ray, or the cluster at --ray-address)
         from systems.vec_envs import make_vec_env as make_backend
         return make_backend(fns, backend="ray", ray_address=args.ray_address)
@@ -101,8 +105,11 @@ def residual_config(args):
         if not (0 < args.init_std < 10) or not math.isfinite(args.init_std):
             raise SystemExit(f"--init-std {args.init_std}: expected a standard deviation in (0, 10)")
         network = dataclasses.replace(network, log_std_init=math.log(args.init_std))
-    return ResidualConfig(mode=mode, network=network, reward=RewardConfig(sim=args.reward_sim),
-                          init_at_primitive=not args.plain_init)
+    try:
+        return ResidualConfig(mode=mode, network=network, reward=RewardConfig(sim=args.reward_sim),
+                              init_at_primitive=not args.plain_init, start_step=args.start_step)
+    except ValueError as e:
+        raise SystemExit(f"--start-step {args.start_step}: {e}") from None
 
 
 def primitive_checkpoint(given: Path | None, out: Path, resume: bool, init_actor: Path | None) -> Path:
@@ -197,6 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--no-scale", action="store_true", help="ablation w/o a^s: a = a^p + a^r")
     mode.add_argument("--no-residual", action="store_true", help="ablation w/o a^r: a = a^p * a^s")
     ap.add_argument("--plain-init", action="store_true", help="the paper's plain init instead of starting at a^p")
+    ap.add_argument("--start-step", type=int, default=0, metavar="TICK",
+                    help="a fixed 'when' (ours, not the paper's): the action is 0 before TICK (25: primitive_timed's "
+                         "gate), the env plays those ticks itself and the agent decides only the rest; the checkpoint "
+                         "keeps it (ResidualConfig.start_step), so every entry point runs the policy gated")
     ap.add_argument("--init-std", type=float, default=None,
                     help="initial exploration std of the Gaussian policy (default 0.8, the released code's); "
                          "a smaller one keeps early episodes near a^p when starting at the primitive")
@@ -284,9 +295,10 @@ def main(argv=None) -> int:
             actor, config, actor_meta = load_actor(args.init_actor)
         except Exception as e:  # noqa: BLE001 - a wrong or damaged file: one line, not a traceback
             ap.error(f"--init-actor {args.init_actor}: cannot be read as an exported actor ({type(e).__name__}: {e})")
-        asked = residual_config(args).mode
-        if (args.baseline or args.no_scale or args.no_residual) and asked != config.mode:
-            ap.error(f"--init-actor {args.init_actor} holds a {config.mode!r} policy, not {asked!r}")
+        asked = residual_config(args)
+        if (args.baseline or args.no_scale or args.no_residual) and asked.mode != config.mode:
+            ap.error(f"--init-actor {args.init_actor} holds a {config.mode!r} policy, not {asked.mode!r}")
+        config = dataclasses.replace(config, start_step=asked.start_step)  # this run's gate, not the actor's
         from graspgf_drake.atomic_file import sha256
         init_actor = {"path": str(args.init_actor), "sha256": sha256(args.init_actor),
                       "num_timesteps": int(actor_meta.get("num_timesteps", 0))}
@@ -329,12 +341,13 @@ def main(argv=None) -> int:
         print(f"ilad: {len(demos[0])} demonstrated states from {path}")
     elif args.demos is not None:
         ap.error(f"--demos is for --baseline ilad; this run is {config.mode!r}")
-    venv = make_vec_env(str(args.data), train_names, args.n_envs, args, seed, "train", fingertip, worker_ckpt)
+    venv = make_vec_env(str(args.data), train_names, args.n_envs, args, seed, "train", fingertip, worker_ckpt,
+                        config.start_step)
     env = VecMonitor(ResidualVecEnv(venv, config, primitive, seed=seed))
     eval_env = None
     if args.eval_every and eval_names:
         ev = make_vec_env(str(eval_data), eval_names, min(args.eval_envs, len(eval_names)), args, seed + 555,
-                          "test", fingertip, worker_ckpt)
+                          "test", fingertip, worker_ckpt, config.start_step)
         eval_env = ResidualVecEnv(ev, config, primitive, seed=seed + 555)
 
     if state:

@@ -52,9 +52,19 @@ class ResidualVecEnv(VecEnvWrapper):
     # --- helpers ------------------------------------------------------------------------------
     def _new_episode(self, i: int, goal=None) -> None:
         self._subset[i] = draw_subset(self.rng, self._n_cloud, self.config.network.points)
-        self._tick[i] = 0
+        self._tick[i] = self.config.start_step  # a gated policy's workers played the ticks before it
         if goal is not None:
             self._goal[i] = goal
+
+    def _check_start(self, obs: dict, envs) -> None:
+        """New episodes must begin at the config's start tick: a gated config on workers that do not hold
+        (no :class:`.env_wrappers.HoldUntilWrapper`) would pay r_sim on the wrong ticks and learn the wrong task."""
+        if "progress" not in obs:
+            return
+        got = np.rint(np.asarray(obs["progress"], float).reshape(self.num_envs, -1)[envs, 0] * self.config.horizon)
+        if np.any(got != self.config.start_step):
+            raise RuntimeError(f"new episodes begin at tick {sorted(set(got.astype(int).tolist()))}, the config's "
+                               f"start_step is {self.config.start_step}: wrap the workers' envs in HoldUntilWrapper")
 
     def _primitive(self, obs: dict) -> np.ndarray:
         if not self.config.uses_primitive:
@@ -108,6 +118,7 @@ class ResidualVecEnv(VecEnvWrapper):
         obs = self.venv.reset()
         self._n_cloud = np.asarray(obs["cloud"]).shape[1]
         infos = getattr(self.venv, "reset_infos", [{}] * self.num_envs)
+        self._check_start(obs, np.arange(self.num_envs))
         for i in range(self.num_envs):
             self._new_episode(i, self._goal_from(infos[i]))
         return self._observe(obs)
@@ -141,6 +152,8 @@ class ResidualVecEnv(VecEnvWrapper):
             info["primitive_action"] = self._ap[i].copy()
             info.pop("terminal_observation", None)  # episodes end by termination only (no bootstrap)
         reset_infos = getattr(self.venv, "reset_infos", None)
+        if dones.any():
+            self._check_start(obs, np.flatnonzero(dones))
         for i in np.flatnonzero(dones):
             self._new_episode(i, self._goal_from(reset_infos[i]) if reset_infos else None)
         return self._observe(obs), reward, dones, infos
