@@ -82,3 +82,28 @@ def test_rank_sum_exact_p_against_hand_counts_scipy_and_ties():
     for a, b, word in [([], [1.0], "both groups"), ([float("nan")], [1.0], "NaN"), ([0.0] * 20, [1.0] * 20, "exceed")]:
         with pytest.raises(ValueError, match=word):
             rank_sum_exact_p(a, b)
+
+
+def test_failure_modes_summed_over_runs_and_runs_paired_against_one(tmp_path, capsys):
+    """The failures table sums each method's runs (knocked: moved > 2 cm before the lift; never rose; dropped);
+    --against pairs every other run with the reference's one run, episode by episode."""
+    def write(path, outcomes):  # (success, lift height m, translation cm) per episode, splits t, s, t, s
+        recs = [{"method": "m", "policy": "m", "split": "s" if i % 2 else "t", "seed": 0, "object": f"o{i}",
+                 "round": 0, "grasp": 0, "success": ok, "lift_height": h, "translation_cm": cm}
+                for i, (ok, h, cm) in enumerate(outcomes)]
+        path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+        return path
+    win, knock, low, drop = (True, 0.2, 0.5), (False, 0.0, 5.0), (False, 0.0, 0.1), (False, 0.2, 0.1)
+    a0 = write(tmp_path / "a0.jsonl", [win, knock, low, drop])
+    a1 = write(tmp_path / "a1.jsonl", [knock, knock, win, win])
+    ref = write(tmp_path / "ref.jsonl", [low, win, low, low])
+    assert main([f"A={a0}", f"A={a1}", f"R={ref}", "--against", "R"]) == 0
+    text = capsys.readouterr().out
+    assert "| A | 2 | s | 4 | 3 | 2 | 0 | 1 |" in text and "| A | 2 | t | 4 | 2 | 1 | 1 | 0 |" in text
+    assert "| R | 1 | s | 2 | 1 | 0 | 1 | 0 |" in text
+    # a0 against R: t {o0: a0 won, R lost; o2: both lost} -> 1 / 0; s {o1: R won; o3: both lost} -> 0 / 1
+    assert f"| A | `{a0}:m` | 0 / 1 (1.000) | 1 / 0 (1.000) | 1 / 1 (1.000) |" in text
+    assert f"| A | `{a1}:m` | 1 / 1 (1.000) | 1 / 0 (1.000) | 2 / 1 (1.000) |" in text
+    assert main([f"A={a0}", f"B={a1}", "--against", "A"]) == 0
+    assert main([f"A={a0}", f"A={a1}", "--against", "A"]) == 2
+    assert "expected one run with that label, found 2" in capsys.readouterr().err

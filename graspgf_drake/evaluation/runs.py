@@ -7,7 +7,9 @@ the means. This command takes one evaluation per run, all over the same episodes
 ``evaluation.compare`` pairs them), and writes a table (each run per split with its 95 % Wilson
 interval; per method the mean over its runs and their range), for every two methods with two or more
 runs each an exact rank test over their runs (pooled success per run: does one method's runs rank above
-the other's, whatever the episode-level noise?), and a figure of every run.
+the other's, whatever the episode-level noise?), how each method's failed episodes failed (knocked, never
+rose, dropped; summed over its runs), and a figure of every run. ``--against LABEL`` adds each other run
+paired episode by episode with LABEL's one run (exact McNemar, as ``evaluation.compare``).
 
     python -m graspgf_drake.evaluation.runs \\
         "full method=docs/results:residual" "full method=docs/results/residual_120_warm120_s1:residual" \\
@@ -25,12 +27,12 @@ import argparse
 import itertools
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, episode_of, of_checkpoint,
-                                              read_records, split_side)
-from graspgf_drake.evaluation.stats import rank_sum_exact_p, wilson_interval
+from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, episode_of, exact_mcnemar_p,
+                                              of_checkpoint, read_records, split_side)
+from graspgf_drake.evaluation.stats import FAILURE_MODES, failure_modes, rank_sum_exact_p, wilson_interval
 
 
 @dataclass
@@ -40,6 +42,7 @@ class Run:
     checkpoint: str | None                 # sha256 (12 digits) of the episodes' checkpoint, when named
     outcomes: dict[tuple, bool]            # (split, seed, object, round) -> success
     method: str = ""                       # the evaluated method's name in the records
+    records: list[dict] = field(default_factory=list)  # the run's episode records (failure modes)
 
     def rate(self, split: str | None = None) -> tuple[int, int]:
         vals = [s for k, s in self.outcomes.items() if split is None or k[0] == split]
@@ -72,7 +75,7 @@ def load_run(text: str) -> Run:
             if r["method"] == method]
     shas = {r.get("checkpoint_sha256") for r in mine}
     return Run(label, f"{path}:{method}", next(iter(shas))[:12] if len(shas) == 1 and None not in shas else None,
-               {episode_of(r): bool(r["success"]) for r in mine}, method)
+               {episode_of(r): bool(r["success"]) for r in mine}, method, mine)
 
 
 def check_same_episodes(runs: list[Run]) -> None:
@@ -146,6 +149,50 @@ def between_methods(runs: list[Run]) -> str:
     return "\n".join(lines)
 
 
+def failures(runs: list[Run]) -> str:
+    """Per method and split, how its failed episodes failed, summed over its runs
+    (:func:`graspgf_drake.evaluation.stats.failure_modes`: knocked before the lift, never rose, dropped)."""
+    labels = list(dict.fromkeys(r.label for r in runs))
+    head = ["method", "runs", "split", "episodes", "failures", *(m.replace("_", " ") for m in FAILURE_MODES)]
+    rows = []
+    for label in labels:
+        mine = [r for r in runs if r.label == label]
+        recs = [{**rec, "method": label} for r in mine for rec in r.records]
+        for (_, split), c in failure_modes(recs).items():
+            rows.append(f"| {label} | {len(mine)} | {split} | {c['episodes']} | {c['failures']} | "
+                        + " | ".join(str(c[m]) for m in FAILURE_MODES) + " |")
+    if not rows:  # records without lift heights (older files): no modes to give
+        return ""
+    return "\n".join(["How the failed episodes failed, summed over each method's runs (one mode each; *knocked*: the "
+                      "object pushed before the lift):", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                      *rows])
+
+
+def against(runs: list[Run], reference: str) -> str:
+    """Each run of the other methods paired episode by episode with the one run labelled ``reference``:
+    per split and pooled, the episodes only the run won / only the reference won and the exact two-sided
+    McNemar p."""
+    refs = [r for r in runs if r.label == reference]
+    if len(refs) != 1:
+        raise CompareError(f"--against {reference!r}: expected one run with that label, found {len(refs)}")
+    ref = refs[0]
+    splits = [*sorted({k[0] for r in runs for k in r.outcomes}), None]
+    head = ["method", "run", *(f"{s or 'pooled'}: only run / only ref (p)" for s in splits)]
+    lines = [f"Each run paired with `{ref.source}` ({reference}) on the same episodes (exact two-sided McNemar):", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in runs:
+        if r is ref:
+            continue
+        cells = []
+        for split in splits:
+            keys = [k for k in r.outcomes if split is None or k[0] == split]
+            a = sum(r.outcomes[k] and not ref.outcomes[k] for k in keys)
+            b = sum(ref.outcomes[k] and not r.outcomes[k] for k in keys)
+            cells.append(f"{a} / {b} ({exact_mcnemar_p(a, b):.3f})")
+        lines.append(f"| {r.label} | `{r.source}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def figure(runs: list[Run], path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -187,20 +234,24 @@ def main(argv: list[str] | None = None) -> int:
                                  epilog="\n\n".join(__doc__.split("\n\n")[1:]))
     ap.add_argument("runs", nargs="+", metavar="LABEL=PATH[:METHOD][#CHECKPOINT]", help="one evaluation per run")
     ap.add_argument("--out", type=Path, default=None, help="write runs.md and runs.png into this folder")
+    ap.add_argument("--against", metavar="LABEL", default=None,
+                    help="pair every other run with the one run of this label, episode by episode")
     args = ap.parse_args(argv)
     try:
         runs = [load_run(t) for t in args.runs]
         check_same_episodes(runs)
+        paired = against(runs, args.against) if args.against else ""
     except CompareError as e:
         print(f"runs: {e}", file=sys.stderr)
         return 2
-    tests = between_methods(runs)
-    text = table(runs) + "\n" + (f"\n{tests}\n" if tests else "")
+    text = table(runs) + "\n" + "".join(f"\n{part}\n" for part in (between_methods(runs), paired, failures(runs))
+                                        if part)
     print(text, end="")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "runs.md").write_text(f"Command: `python -m graspgf_drake.evaluation.runs "
                                           + " ".join(f'"{t}"' for t in args.runs)
+                                          + (f' --against "{args.against}"' if args.against else "")
                                           + f" --out {args.out}`\n\n" + text + "\n![every run](runs.png)\n")
         figure(runs, args.out / "runs.png")
         print(f"written {args.out / 'runs.md'} and {args.out / 'runs.png'}")
