@@ -14,7 +14,8 @@ score network alone, a^p as the action every tick, from ``--checkpoint``: the pa
 baseline), ``residual`` / ``ppo`` / ``ppo_goal`` / ``ilad`` / ``no_scale`` / ``no_residual`` (policies trained
 by ``python -m graspgf_drake.residual.train``, from ``--residual-checkpoint``, default the committed
 one named in ``graspgf_drake.model_paths.LEARNED_CHECKPOINTS``, each on the primitive it was trained
-on; ``residual`` is GraspGF's full method), ``auto`` (the default: ``scripted``). ``auto`` will pick
+on; ``residual`` is GraspGF's full method; ``residual_timed`` runs the full method's actor with
+``primitive_timed``'s "when", its action 0 before tick 25), ``auto`` (the default: ``scripted``). ``auto`` will pick
 the residual policy once a trained one beats the privileged closer; today none does (docs/results.md,
 the accurate configuration, 80 episodes per split: residual 35.0 / 25.0 %, primitive_timed 31.2 /
 31.2 %, scripted 75.0 / 67.5 %; on the demo object the residual lifted it in 0 of seeds 0-2), so the

@@ -1,0 +1,24 @@
+#!/bin/bash
+# Eighteenth session (docs/results/gated_residual/PLAN.md): on each set, the four warm120 full-method runs ungated
+# (`residual`) and gated (`residual_timed`, G), the runs trained with the gate (T, checkpoints/residual_120_gated*,
+# where evaluated) and the time-gated primitive: runs tables (G2, T1 over runs), each run paired against the gate
+# (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md.
+set -e
+cd "$(dirname "$0")/../../.." && source .venv/bin/activate
+B=docs/results/gated_residual
+for set in first fresh; do
+  # the ungated runs' and the gate's evaluations: s0 and the gate in one folder, s1-s3 beside it
+  if [ $set = first ]; then base=docs/results; main=docs/results; else base=docs/results/fresh; main=$base/main; fi
+  runs=($main)
+  for s in 1 2 3; do runs+=($base/residual_120_warm120_s$s); done
+  args=()
+  for r in "${runs[@]}"; do args+=("ours (full)=$r:residual"); done
+  for run in residual_120_warm120 residual_120_warm120_s1 residual_120_warm120_s2 residual_120_warm120_s3; do
+    [ -f $B/$set/$run/results.md ] && args+=("ours, gate at tick 25 (no training)=$B/$set/$run:residual_timed")
+  done
+  for run in $(cd checkpoints && ls -d residual_120_gated* 2>/dev/null); do
+    [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate=$B/$set/$run:residual")
+  done
+  args+=("time-gated primitive=$main:primitive_timed")
+  python -m graspgf_drake.evaluation.runs "${args[@]}" --against "time-gated primitive" --out $B/runs_$set > /dev/null
+done
