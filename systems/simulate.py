@@ -68,7 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--grasps", type=Path, default=DEFAULT_GRASPS, help="grasp data set .npz")
     ap.add_argument("--policy", choices=("auto",) + POLICIES,
                     default="auto", help="residual / ppo / ppo_goal / ilad / no_scale / no_residual: a policy trained by "
-                    "graspgf_drake.residual.train")
+                    "graspgf_drake.residual.train; residual_timed: the full method's actor with its action 0 before "
+                    "tick 25 (primitive_timed's gate; a checkpoint trained with --start-step runs gated as residual)")
     ap.add_argument("--residual-checkpoint", type=Path, default=None,
                     help="trained policy for a learned --policy (default: its committed one, "
                          "graspgf_drake.model_paths.LEARNED_CHECKPOINTS)")

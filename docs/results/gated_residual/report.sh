@@ -2,7 +2,8 @@
 # Eighteenth session (docs/results/gated_residual/PLAN.md): on each set, the four warm120 full-method runs ungated
 # (`residual`) and gated (`residual_timed`, G), the runs trained with the gate (T, checkpoints/residual_120_gated*,
 # where evaluated) and the time-gated primitive: runs tables (G2, T1 over runs), each run paired against the gate
-# (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md.
+# (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md. PPO (5 runs) and
+# ILAD (3) ride along for context (not in the plan): the issue's target is the full method above PPO on every split.
 set -e
 cd "$(dirname "$0")/../../.." && source .venv/bin/activate
 B=docs/results/gated_residual
@@ -19,6 +20,8 @@ for set in first fresh; do
   for run in $(cd checkpoints && ls -d residual_120_gated* 2>/dev/null); do
     [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate=$B/$set/$run:residual")
   done
+  args+=("PPO=$main:ppo"); for s in 1 2 3 4; do args+=("PPO=$base/residual_120_ppo_s$s:ppo"); done
+  args+=("ILAD=$main:ilad"); for s in 1 2; do args+=("ILAD=$base/residual_120_ilad98_s$s:ilad"); done
   args+=("time-gated primitive=$main:primitive_timed")
   python -m graspgf_drake.evaluation.runs "${args[@]}" --against "time-gated primitive" --out $B/runs_$set > /dev/null
 done
