@@ -451,3 +451,38 @@ def test_start_step_is_validated_and_old_configs_have_none():
     for bad in (-1, 50):
         with pytest.raises(ValueError, match=f"start_step {bad}"):
             ResidualConfig(start_step=bad)
+
+
+class _Task:
+    horizon = 6
+
+
+class _FailingEnv(gym.Env):
+    """Episodes that end (a diverged plant) at tick ``fail_at`` for the first ``failing`` resets."""
+
+    observation_space = gym.spaces.Box(-1, 1, (1,))
+    action_space = gym.spaces.Box(-1, 1, (18,))
+    task = _Task()
+
+    def __init__(self, failing: int, fail_at: int = 2):
+        self.failing, self.fail_at, self.resets, self.tick = failing, fail_at, 0, 0
+
+    def reset(self, *, seed=None, options=None):
+        self.resets, self.tick = self.resets + 1, 0
+        return np.zeros(1, np.float32), {"episode": self.resets}
+
+    def step(self, action):
+        assert np.all(action == 0)  # the held ticks get a zero action
+        self.tick += 1
+        failed = self.resets <= self.failing and self.tick == self.fail_at
+        return np.full(1, self.tick, np.float32), 0.0, failed, False, ({"simulation_failed": "diverged"} if failed else {})
+
+
+def test_hold_until_replaces_an_episode_that_ends_during_the_held_ticks(capsys):
+    from graspgf_drake.residual.env_wrappers import HoldUntilWrapper
+    env = HoldUntilWrapper(_FailingEnv(failing=2), 3)
+    obs, info = env.reset(seed=1)
+    assert obs[0] == 3 and info["episode"] == 3 and env.held_failures == 2
+    assert "ended before tick 3 (diverged); replaced by a new one (2 so far)" in capsys.readouterr().err
+    with pytest.raises(RuntimeError, match="3 episodes in a row ended before tick 3"):
+        HoldUntilWrapper(_FailingEnv(failing=99), 3, max_retries=2).reset()

@@ -12,6 +12,8 @@ ticks after it and PPO gets no samples whose action changes nothing.
 
 from __future__ import annotations
 
+import sys
+
 import gymnasium as gym
 import numpy as np
 
@@ -108,8 +110,11 @@ class HoldUntilWrapper(gym.Wrapper):
             kwargs.pop("seed", None)  # a retry draws the next episode, not the same one again
             for _ in range(self.start_step):
                 obs, _, terminated, truncated, step_info = self.env.step(zero)
-                if terminated or truncated:
+                if terminated or truncated:  # replaced, not hidden: the training log shows the worker's stderr
                     self.held_failures += 1
+                    print(f"HoldUntilWrapper: an episode ended before tick {self.start_step} "
+                          f"({step_info.get('simulation_failed', 'no reason given')}); replaced by a new one "
+                          f"({self.held_failures} so far)", file=sys.stderr)
                     break
             else:
                 return obs, info
