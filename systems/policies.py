@@ -5,8 +5,8 @@
 ``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
 residual policy on a^p (GraspGF's full method); ``residual_timed``: the same actor with
 ``primitive_timed``'s "when" (its action 0 before the last ``close_steps`` ticks; ours); ``ppo`` /
-``ppo_goal`` / ``ilad``: the learned baselines (``ilad``: PPO with behaviour cloning of the scripted closer's demonstrations) and ``no_scale`` /
-``no_residual``: the ablations w/o a^s and w/o a^r. Each learned one runs
+``ppo_goal`` / ``ilad``: the learned baselines (``ilad``: PPO with behaviour cloning of the scripted
+closer's demonstrations) and ``no_scale`` / ``no_residual``: the ablations w/o a^s and w/o a^r. Each learned one runs
 ``residual_checkpoint`` if given, else its committed file (``model_paths.LEARNED_CHECKPOINTS``). A
 learned checkpoint holds its mode (ResidualConfig.mode); loading it under another policy's name is
 refused, so a table row always says what it ran.
