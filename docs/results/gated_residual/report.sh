@@ -1,7 +1,8 @@
 #!/bin/bash
 # Eighteenth session (docs/results/gated_residual/PLAN.md): on each set, the four warm120 full-method runs ungated
-# (`residual`) and gated (`residual_timed`, G), the runs trained with the gate (T, checkpoints/residual_120_gated*,
-# where evaluated) and the time-gated primitive: runs tables (G2, T1 over runs), each run paired against the gate
+# (`residual`) and gated (`residual_timed`, G), the runs trained with the gate (T, checkpoints/residual_120_gated, _s1-_s3,
+# where evaluated), C (the T actors trained 50k agent steps more, checkpoints/residual_120_gated_plus50k*) and the
+# time-gated primitive: runs tables (G2, T1 over runs), each run paired against the gate
 # (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md. PPO (5 runs) and
 # ILAD (3) ride along for context (not in the plan): the target is the full method above PPO on every split.
 set -e
@@ -17,8 +18,11 @@ for set in first fresh; do
   for run in residual_120_warm120 residual_120_warm120_s1 residual_120_warm120_s2 residual_120_warm120_s3; do
     [ -f $B/$set/$run/results.md ] && args+=("ours, gate at tick 25 (no training)=$B/$set/$run:residual_timed")
   done
-  for run in $(cd checkpoints && ls -d residual_120_gated* 2>/dev/null); do
+  for run in residual_120_gated residual_120_gated_s1 residual_120_gated_s2 residual_120_gated_s3; do
     [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate=$B/$set/$run:residual")
+  done
+  for run in $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do  # C (nineteenth session)
+    [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate, +50k=$B/$set/$run:residual")
   done
   args+=("PPO=$main:ppo"); for s in 1 2 3 4; do args+=("PPO=$base/residual_120_ppo_s$s:ppo"); done
   args+=("ILAD=$main:ilad"); for s in 1 2; do args+=("ILAD=$base/residual_120_ilad98_s$s:ilad"); done
