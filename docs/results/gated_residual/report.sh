@@ -28,4 +28,11 @@ for set in first fresh; do
   args+=("ILAD=$main:ilad"); for s in 1 2; do args+=("ILAD=$base/residual_120_ilad98_s$s:ilad"); done
   args+=("time-gated primitive=$main:primitive_timed")
   python -m graspgf_drake.evaluation.runs "${args[@]}" --against "time-gated primitive" --out $B/runs_$set > /dev/null
+  # C1: each continued run paired with the T actor it continued (the same seed)
+  rm -f $B/runs_$set/c_vs_t.md
+  for run in $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do
+    t=${run/_plus50k/}
+    [ -f $B/$set/$run/results.md ] && python -m graspgf_drake.evaluation.compare $B/$set/$run:residual $B/$set/$t:residual \
+        >> $B/runs_$set/c_vs_t.md
+  done
 done
