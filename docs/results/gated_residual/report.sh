@@ -5,6 +5,8 @@
 # time-gated primitive: runs tables (G2, T1 over runs), each run paired against the gate
 # (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md. PPO (5 runs) and
 # ILAD (3) ride along for context (not in the plan): the issue's target is the full method above PPO on every split.
+# Then (twentieth session) training_signal_first/ and _fresh/: the training signals of the eight runs trained with the gate
+# against their evaluated success.
 set -e
 cd "$(dirname "$0")/../../.." && source .venv/bin/activate
 B=docs/results/gated_residual
@@ -35,4 +37,14 @@ for set in first fresh; do
     [ -f $B/$set/$run/results.md ] && python -m graspgf_drake.evaluation.compare $B/$set/$run:residual $B/$set/$t:residual \
         >> $B/runs_$set/c_vs_t.md
   done
+done
+# Twentieth session: over the eight runs trained with the gate (T and C), does a run's training signal predict its
+# evaluated success? (training windows of 10 000 agent steps: C's first window is its T actor, frozen)
+for set in first fresh; do
+  args=()
+  for run in residual_120_gated residual_120_gated_s1 residual_120_gated_s2 residual_120_gated_s3 \
+             $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do
+    [ -f $B/$set/$run/results.md ] && args+=("$B/$set/$run:residual=checkpoints/$run")
+  done
+  python -m graspgf_drake.evaluation.training_signal "${args[@]}" --window 10000 --out $B/training_signal_$set > /dev/null
 done
