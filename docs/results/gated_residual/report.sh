@@ -5,6 +5,7 @@
 # time-gated primitive: runs tables (G2, T1 over runs), each run paired against the gate
 # (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md. PPO (5 runs) and
 # ILAD (3) ride along for context (not in the plan): the target is the full method above PPO on every split.
+# TB (twentieth session): the blind actor trained with the gate, checkpoints/residual_120_gated_blind*.
 # Then (twentieth session) training_signal_first/ and _fresh/: the training signals of the eight runs trained with the gate
 # against their evaluated success.
 set -e
@@ -25,6 +26,9 @@ for set in first fresh; do
   done
   for run in $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do  # C (nineteenth session)
     [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate, +50k=$B/$set/$run:residual")
+  done
+  for run in residual_120_gated_blind residual_120_gated_blind_s1; do  # TB (twentieth session)
+    [ -f $B/$set/$run/results.md ] && args+=("ours, blind actor, trained with the gate=$B/$set/$run:residual")
   done
   args+=("PPO=$main:ppo"); for s in 1 2 3 4; do args+=("PPO=$base/residual_120_ppo_s$s:ppo"); done
   args+=("ILAD=$main:ilad"); for s in 1 2; do args+=("ILAD=$base/residual_120_ilad98_s$s:ilad"); done
