@@ -27,7 +27,7 @@ for set in first fresh; do
   for run in $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do  # C (nineteenth session)
     [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate, +50k=$B/$set/$run:residual")
   done
-  for run in residual_120_gated_blind residual_120_gated_blind_s1; do  # TB (twentieth session)
+  for run in $(cd checkpoints && ls -d residual_120_gated_blind* 2>/dev/null); do  # TB (twentieth session)
     [ -f $B/$set/$run/results.md ] && args+=("ours, blind actor, trained with the gate=$B/$set/$run:residual")
   done
   args+=("PPO=$main:ppo"); for s in 1 2 3 4; do args+=("PPO=$base/residual_120_ppo_s$s:ppo"); done
