@@ -11,6 +11,9 @@
 set -e
 cd "$(dirname "$0")/../../.." && source .venv/bin/activate
 B=docs/results/gated_residual
+T_RUNS=(residual_120_gated residual_120_gated_s1 residual_120_gated_s2 residual_120_gated_s3)
+C_RUNS=($(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null))   # nineteenth and twentieth sessions
+TB_RUNS=($(cd checkpoints && ls -d residual_120_gated_blind* 2>/dev/null))    # twentieth session
 for set in first fresh; do
   # the ungated runs' and the gate's evaluations: s0 and the gate in one folder, s1-s3 beside it
   if [ $set = first ]; then base=docs/results; main=docs/results; else base=docs/results/fresh; main=$base/main; fi
@@ -21,13 +24,13 @@ for set in first fresh; do
   for run in residual_120_warm120 residual_120_warm120_s1 residual_120_warm120_s2 residual_120_warm120_s3; do
     [ -f $B/$set/$run/results.md ] && args+=("ours, gate at tick 25 (no training)=$B/$set/$run:residual_timed")
   done
-  for run in residual_120_gated residual_120_gated_s1 residual_120_gated_s2 residual_120_gated_s3; do
+  for run in "${T_RUNS[@]}"; do
     [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate=$B/$set/$run:residual")
   done
-  for run in $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do  # C (nineteenth session)
+  for run in "${C_RUNS[@]}"; do
     [ -f $B/$set/$run/results.md ] && args+=("ours, trained with the gate, +50k=$B/$set/$run:residual")
   done
-  for run in $(cd checkpoints && ls -d residual_120_gated_blind* 2>/dev/null); do  # TB (twentieth session)
+  for run in "${TB_RUNS[@]}"; do
     [ -f $B/$set/$run/results.md ] && args+=("ours, blind actor, trained with the gate=$B/$set/$run:residual")
   done
   args+=("PPO=$main:ppo"); for s in 1 2 3 4; do args+=("PPO=$base/residual_120_ppo_s$s:ppo"); done
@@ -36,18 +39,15 @@ for set in first fresh; do
   python -m graspgf_drake.evaluation.runs "${args[@]}" --against "time-gated primitive" --out $B/runs_$set > /dev/null
   # C1: each continued run paired with the T actor it continued (the same seed)
   rm -f $B/runs_$set/c_vs_t.md
-  for run in $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do
+  for run in "${C_RUNS[@]}"; do
     t=${run/_plus50k/}
     [ -f $B/$set/$run/results.md ] && python -m graspgf_drake.evaluation.compare $B/$set/$run:residual $B/$set/$t:residual \
         >> $B/runs_$set/c_vs_t.md
   done
-done
-# Twentieth session: over the eight runs trained with the gate (T and C), does a run's training signal predict its
-# evaluated success? (training windows of 10 000 agent steps: C's first window is its T actor, frozen)
-for set in first fresh; do
+  # over the eight runs trained with the gate (T and C), does a run's training signal predict its evaluated success?
+  # (training windows of 10 000 agent steps: C's first window is its T actor, frozen)
   args=()
-  for run in residual_120_gated residual_120_gated_s1 residual_120_gated_s2 residual_120_gated_s3 \
-             $(cd checkpoints && ls -d residual_120_gated_plus50k* 2>/dev/null); do
+  for run in "${T_RUNS[@]}" "${C_RUNS[@]}"; do
     [ -f $B/$set/$run/results.md ] && args+=("$B/$set/$run:residual=checkpoints/$run")
   done
   python -m graspgf_drake.evaluation.training_signal "${args[@]}" --window 10000 --out $B/training_signal_$set > /dev/null
