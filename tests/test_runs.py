@@ -107,3 +107,26 @@ def test_failure_modes_summed_over_runs_and_runs_paired_against_one(tmp_path, ca
     assert main([f"A={a0}", f"B={a1}", "--against", "A"]) == 0
     assert main([f"A={a0}", f"A={a1}", "--against", "A"]) == 2
     assert "expected one run with that label, found 2" in capsys.readouterr().err
+
+
+def test_success_per_category_summed_over_runs(tmp_path, capsys):
+    """--categories: each method's successes / episodes per (split, category), summed over its runs; the
+    category comes from the object library's names (cone_003 -> cone, a YCB cup -> ycb_cup), an unknown
+    name is its own category."""
+    from graspgf_drake.evaluation.runs import object_category
+    assert object_category("cone_003") == "cone" and object_category("ycb_065_a_cups") == "ycb_cup"
+    assert object_category("not_an_object_77") == "not_an_object_77"
+
+    def write(path, outcomes):  # (split, object, success)
+        recs = [{"method": "m", "policy": "m", "split": sp, "seed": 0, "object": o, "round": 0, "grasp": 0,
+                 "success": ok} for sp, o, ok in outcomes]
+        path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+        return path
+    eps = [("u", "cone_000"), ("u", "cone_001"), ("u", "bowl_000"), ("s", "ycb_065_a_cups"), ("s", "mine")]
+    a0 = write(tmp_path / "a0.jsonl", [(*e, ok) for e, ok in zip(eps, [True, False, True, True, False])])
+    a1 = write(tmp_path / "a1.jsonl", [(*e, ok) for e, ok in zip(eps, [True, True, False, False, False])])
+    assert main([f"A={a0}", f"A={a1}", "--categories"]) == 0
+    text = capsys.readouterr().out
+    assert "| method | runs | s: mine | s: ycb_cup | u: bowl | u: cone |" in text
+    assert "| A | 2 | 0 / 2 (0 %) | 1 / 2 (50 %) | 1 / 2 (50 %) | 3 / 4 (75 %) |" in text
+    assert main([f"A={a0}"]) == 0 and "per object category" not in capsys.readouterr().out

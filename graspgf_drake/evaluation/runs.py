@@ -8,7 +8,8 @@ the means. This command takes one evaluation per run, all over the same episodes
 interval; per method the mean over its runs and their range), for every two methods with two or more
 runs each an exact rank test over their runs (pooled success per run: does one method's runs rank above
 the other's, whatever the episode-level noise?), how each method's failed episodes failed (knocked, never
-rose, dropped; summed over its runs), and a figure of every run. ``--against LABEL`` adds each other run
+rose, dropped; summed over its runs), and a figure of every run. ``--categories`` adds each method's success per
+object category, summed over its runs. ``--against LABEL`` adds each other run
 paired episode by episode with LABEL's one run (exact McNemar, as ``evaluation.compare``).
 
     python -m graspgf_drake.evaluation.runs \\
@@ -168,6 +169,44 @@ def failures(runs: list[Run]) -> str:
                       *rows])
 
 
+def object_category(name: str) -> str:
+    """The category the default object library gives ``name`` (``cone_012`` -> ``cone``, ``ycb_065_a_cups`` ->
+    ``ycb_cup``); a name it does not know (a folder mesh, a renamed object) is its own category."""
+    from graspgf_drake.objects.library import ObjectLibrary
+    global _LIBRARY
+    if _LIBRARY is None:
+        _LIBRARY = ObjectLibrary(cache_dir=".cache/objects")  # names and categories only: nothing is built
+    try:
+        return _LIBRARY.category_of(name)
+    except KeyError:
+        return name
+
+
+_LIBRARY = None
+
+
+def categories(runs: list[Run], category_of=object_category) -> str:
+    """Per method, success per object category (within each split), summed over the method's runs: which
+    shapes a method fails on, where a split's mean hides it. Cells: successes / episodes and the rate."""
+    labels = list(dict.fromkeys(r.label for r in runs))
+    cols = sorted({(k[0], category_of(k[2])) for r in runs for k in r.outcomes})
+    head = ["method", "runs", *(f"{split}: {cat}" for split, cat in cols)]
+    lines = ["Success per object category, summed over each method's runs (successes / episodes):", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label in labels:
+        mine = [r for r in runs if r.label == label]
+        won = dict.fromkeys(cols, 0)
+        seen = dict.fromkeys(cols, 0)
+        for r in mine:
+            for k, s in r.outcomes.items():
+                col = (k[0], category_of(k[2]))
+                won[col] += bool(s)
+                seen[col] += 1
+        cells = [f"{won[c]} / {seen[c]} ({100 * won[c] / seen[c]:.0f} %)" if seen[c] else "-" for c in cols]
+        lines.append(f"| {label} | {len(mine)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def against(runs: list[Run], reference: str) -> str:
     """Each run of the other methods paired episode by episode with the one run labelled ``reference``:
     per split and pooled, the episodes only the run won / only the reference won and the exact two-sided
@@ -236,15 +275,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write runs.md and runs.png into this folder")
     ap.add_argument("--against", metavar="LABEL", default=None,
                     help="pair every other run with the one run of this label, episode by episode")
+    ap.add_argument("--categories", action="store_true",
+                    help="add each method's success per object category (summed over its runs)")
     args = ap.parse_args(argv)
     try:
         runs = [load_run(t) for t in args.runs]
         check_same_episodes(runs)
         paired = against(runs, args.against) if args.against else ""
+        per_category = categories(runs) if args.categories else ""
     except CompareError as e:
         print(f"runs: {e}", file=sys.stderr)
         return 2
-    text = table(runs) + "\n" + "".join(f"\n{part}\n" for part in (between_methods(runs), paired, failures(runs))
+    text = table(runs) + "\n" + "".join(f"\n{part}\n" for part in (between_methods(runs), paired, failures(runs),
+                                                                           per_category)
                                         if part)
     print(text, end="")
     if args.out:
@@ -252,6 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "runs.md").write_text(f"Command: `python -m graspgf_drake.evaluation.runs "
                                           + " ".join(f'"{t}"' for t in args.runs)
                                           + (f' --against "{args.against}"' if args.against else "")
+                                          + (" --categories" if args.categories else "")
                                           + f" --out {args.out}`\n\n" + text + "\n![every run](runs.png)\n")
         figure(runs, args.out / "runs.png")
         print(f"written {args.out / 'runs.md'} and {args.out / 'runs.png'}")
