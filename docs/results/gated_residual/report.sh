@@ -6,6 +6,8 @@
 # (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md. PPO (5 runs) and
 # ILAD (3) ride along for context (not in the plan): the target is the full method above PPO on every split.
 # TB (twentieth session): the blind actor trained with the gate, checkpoints/residual_120_gated_blind*.
+# Twenty-first session: the scripted closer (privileged J*) rides along too, and every table gets the success per object
+# category (`--categories`).
 # Then (twentieth session) training_signal_first/ and _fresh/: the training signals of the eight runs trained with the gate
 # against their evaluated success.
 set -e
@@ -36,7 +38,9 @@ for set in first fresh; do
   args+=("PPO=$main:ppo"); for s in 1 2 3 4; do args+=("PPO=$base/residual_120_ppo_s$s:ppo"); done
   args+=("ILAD=$main:ilad"); for s in 1 2; do args+=("ILAD=$base/residual_120_ilad98_s$s:ilad"); done
   args+=("time-gated primitive=$main:primitive_timed")
-  python -m graspgf_drake.evaluation.runs "${args[@]}" --against "time-gated primitive" --out $B/runs_$set > /dev/null
+  args+=("scripted closer (privileged J*)=$main:scripted")   # twenty-first session: the ceiling, per category
+  python -m graspgf_drake.evaluation.runs "${args[@]}" --against "time-gated primitive" --categories --out $B/runs_$set \
+      > /dev/null
   # C1: each continued run paired with the T actor it continued (the same seed)
   rm -f $B/runs_$set/c_vs_t.md
   for run in "${C_RUNS[@]}"; do
