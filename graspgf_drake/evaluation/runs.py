@@ -25,6 +25,7 @@ method's row, in the order given.
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import math
 import sys
@@ -169,20 +170,19 @@ def failures(runs: list[Run]) -> str:
                       *rows])
 
 
+@functools.lru_cache(maxsize=1)
+def _default_library():
+    from graspgf_drake.objects.library import ObjectLibrary
+    return ObjectLibrary(cache_dir=".cache/objects")  # names and categories only: nothing is built
+
+
 def object_category(name: str) -> str:
     """The category the default object library gives ``name`` (``cone_012`` -> ``cone``, ``ycb_065_a_cups`` ->
     ``ycb_cup``); a name it does not know (a folder mesh, a renamed object) is its own category."""
-    from graspgf_drake.objects.library import ObjectLibrary
-    global _LIBRARY
-    if _LIBRARY is None:
-        _LIBRARY = ObjectLibrary(cache_dir=".cache/objects")  # names and categories only: nothing is built
     try:
-        return _LIBRARY.category_of(name)
+        return _default_library().category_of(name)
     except KeyError:
         return name
-
-
-_LIBRARY = None
 
 
 def categories(runs: list[Run], category_of=object_category) -> str:
