@@ -28,3 +28,11 @@ python -m graspgf_drake.evaluation.runs "default primitive=docs/results/fresh/ma
     --categories --out $B/runs_D > /dev/null
 python -m graspgf_drake.evaluation.runs "default primitive, nocoll=$B/fresh_nocoll_default:primitive:nocoll" \
     "D, nocoll=$B/fresh_nocoll_D:primitive:nocoll" --categories --out $B/runs_D_nocoll > /dev/null
+# D3 (PLAN.md addendum 2): the default with collisions off on the first set's two splits and the fresh seen categories
+python -m graspgf_drake.evaluate --policies primitive:nocoll --checkpoint checkpoints/graspgf_primitive_1592.pt \
+    --splits seen_unseen unseen_category --objects 40 --seeds 0 --rounds 2 --workers 2 --no-progress --out $B/first_nocoll_default
+python -m graspgf_drake.evaluate --policies primitive:nocoll --checkpoint checkpoints/graspgf_primitive_1592.pt \
+    --splits seen_unseen --objects-from 40 --seeds 0 --rounds 2 --workers 2 --no-progress --out $B/fresh_nocoll_default_seen
+python -m graspgf_drake.evaluation.runs "time-gated primitive=docs/results:primitive_timed" \
+    "default primitive, nocoll=$B/first_nocoll_default:primitive:nocoll" "scripted closer (privileged J*)=docs/results:scripted" \
+    --categories --out $B/runs_first_nocoll > /dev/null
