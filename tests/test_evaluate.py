@@ -196,7 +196,7 @@ def test_report_writer_tables_csv_and_figures(tmp_path):
     for m in ("residual", "primitive", "primitive:nocoll", "residual@noise2", "residual@noise5"):
         for split in ("seen_unseen", "unseen_category"):
             for seed in (0, 1):
-                for o in ("x", "y"):
+                for o in ("cone_000", "cone_001", "ycb_065_a_cups"):
                     recs += [_rec(m, split, seed, o, r, bool(rng.random() < 0.5)) for r in range(5)]
     log = tmp_path / "progress.csv"
     log.write_text("time/total_timesteps,rollout/success_rate,rollout/ep_rew_mean\n0,0.1,0.2\n1000,0.3,0.5\n2000,,0.6\n")
@@ -204,6 +204,7 @@ def test_report_writer_tables_csv_and_figures(tmp_path):
                       training_logs={"residual": log})
     text = md.read_text()
     for section in ("## Success and Posture", "## Stability", "## Intent", "## Failures", "## Action modules",
+                    "## Success per object category",
                     "## Observation noise", "## Training curves", "header line"):
         assert section in text
     # the paper's numbers beside ours, from the paper's tables
@@ -216,6 +217,13 @@ def test_report_writer_tables_csv_and_figures(tmp_path):
               "summary.csv", "episodes.csv", "intent.csv"):
         assert (tmp_path / "out" / f).stat().st_size > 0, f
     assert "](../out/success.png)" in text  # links relative to the Markdown file
+    # per category: the two cones pooled (2 objects x 2 seeds x 5 rounds), the cup alone; noise variants left out
+    cat = text[text.index("## Success per object category"):text.index("## Action modules")]
+    assert "| category | objects | residual | primitive | primitive:nocoll |" in cat and "noise" not in cat
+    unseen = cat[cat.index("**Unseen category instances**"):]
+    wins = [sum(r["success"] for r in recs if r["method"] == m and r["split"] == "unseen_category"
+                and r["object"].startswith("cone")) for m in ("residual", "primitive", "primitive:nocoll")]
+    assert "| cone | 2 | " + " | ".join(f"{w} / 20" for w in wins) + " |" in unseen and "| ycb_cup | 1 | " in unseen
     rows = (tmp_path / "out" / "summary.csv").read_text().splitlines()
     assert rows[0].startswith("method,split,seeds,episodes") and len(rows) == 1 + 5 * 2
 

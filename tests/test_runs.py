@@ -113,9 +113,9 @@ def test_success_per_category_summed_over_runs(tmp_path, capsys):
     """--categories: each method's successes / episodes per (split, category), summed over its runs; the
     category comes from the object library's names (cone_003 -> cone, a YCB cup -> ycb_cup), an unknown
     name is its own category."""
-    from graspgf_drake.evaluation.runs import object_category
-    assert object_category("cone_003") == "cone" and object_category("ycb_065_a_cups") == "ycb_cup"
-    assert object_category("not_an_object_77") == "not_an_object_77"
+    from graspgf_drake.objects.library import default_category_of
+    assert default_category_of("cone_003") == "cone" and default_category_of("ycb_065_a_cups") == "ycb_cup"
+    assert default_category_of("not_an_object_77") == "not_an_object_77"
 
     def write(path, outcomes):  # (split, object, success)
         recs = [{"method": "m", "policy": "m", "split": sp, "seed": 0, "object": o, "round": 0, "grasp": 0,

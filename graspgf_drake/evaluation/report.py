@@ -224,6 +224,36 @@ def _noise_groups(cs: dict) -> dict[tuple[str, str], dict[float, Cell]]:
     return {k: v for k, v in sorted(groups.items()) if any(x > 0 for x in v)}
 
 
+def _per_category(records: list[dict], splits: list[str]) -> list[str]:
+    """Markdown: per split, each method's successes / episodes per object category (categories as the default
+    library names them, :func:`graspgf_drake.objects.library.default_category_of`): which shapes a split's mean
+    hides. Noise variants and errored episodes are left out; a split whose every category is one object (a folder
+    of meshes) gets no table."""
+    from graspgf_drake.objects.library import default_category_of
+
+    md = ["## Success per object category", "",
+          "Successes / episodes of each method per object category (ours; the paper has no such table).", ""]
+    tables = 0
+    for s in splits:
+        mine = [r for r in records if r["split"] == s and not r.get("error") and not Method.parse(r["method"]).noise]
+        methods = list(dict.fromkeys(r["method"] for r in mine))
+        count: dict[tuple[str, str], list[int]] = {}
+        objects: dict[str, set] = {}
+        for r in mine:
+            cat = default_category_of(r["object"])
+            objects.setdefault(cat, set()).add(r["object"])
+            c = count.setdefault((cat, r["method"]), [0, 0])
+            c[0] += bool(r["success"])
+            c[1] += 1
+        if not objects or all(len(v) == 1 for v in objects.values()):
+            continue
+        rows = [[cat, len(objects[cat])] + [f"{count[(cat, m)][0]} / {count[(cat, m)][1]}" if (cat, m) in count else "-"
+                                            for m in methods] for cat in sorted(objects)]
+        md += [f"**{SPLIT_TITLE.get(s, s)}**", "", _table(["category", "objects", *methods], rows), ""]
+        tables += 1
+    return md if tables else []
+
+
 def write_report(records: list[dict], out: Path, markdown: Path | None = None, header: list[str] | None = None,
                  training_logs: dict[str, Path] | None = None, replays: list[Path] | None = None,
                  rounds: int | None = None) -> Path:
@@ -319,6 +349,7 @@ def write_report(records: list[dict], out: Path, markdown: Path | None = None, h
            "before the lift); *never rose*: otherwise, it rose less than the success height (the hand never held "
            "it); *dropped*: it rose that far but left the hand.", "",
            _table(["method", "split", "episodes", "failures", "knocked", "never rose", "dropped"], rows), ""]
+    md += _per_category(records, splits)
     rows = []
     for row_name, label, ref in paper.ACTION_MODULES:
         found = [(s, cs[(label, s)]) for s in splits if (label, s) in cs]

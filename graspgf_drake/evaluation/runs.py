@@ -25,7 +25,6 @@ method's row, in the order given.
 from __future__ import annotations
 
 import argparse
-import functools
 import itertools
 import math
 import sys
@@ -35,6 +34,7 @@ from pathlib import Path
 from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, episode_of, exact_mcnemar_p,
                                               of_checkpoint, read_records, split_side)
 from graspgf_drake.evaluation.stats import FAILURE_MODES, failure_modes, rank_sum_exact_p, wilson_interval
+from graspgf_drake.objects.library import default_category_of
 
 
 @dataclass
@@ -170,22 +170,7 @@ def failures(runs: list[Run]) -> str:
                       *rows])
 
 
-@functools.lru_cache(maxsize=1)
-def _default_library():
-    from graspgf_drake.objects.library import ObjectLibrary
-    return ObjectLibrary(cache_dir=".cache/objects")  # names and categories only: nothing is built
-
-
-def object_category(name: str) -> str:
-    """The category the default object library gives ``name`` (``cone_012`` -> ``cone``, ``ycb_065_a_cups`` ->
-    ``ycb_cup``); a name it does not know (a folder mesh, a renamed object) is its own category."""
-    try:
-        return _default_library().category_of(name)
-    except KeyError:
-        return name
-
-
-def categories(runs: list[Run], category_of=object_category) -> str:
+def categories(runs: list[Run], category_of=default_category_of) -> str:
     """Per method, success per object category (within each split), summed over the method's runs: which
     shapes a method fails on, where a split's mean hides it. Cells: successes / episodes and the rate."""
     labels = list(dict.fromkeys(r.label for r in runs))

@@ -16,6 +16,7 @@ Split rule (reproducible from `seed`):
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import re
 import unicodedata
@@ -36,6 +37,21 @@ DEFAULT_UNSEEN = ("cone", "bowl", "ycb_cup", "ycb_toy")
 SEEN_UNSEEN_FRACTION = 0.2
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
 QUICK_OBJECTS = ("cylinder_000", "box_000", "sphere_000", "ycb_013_apple", "ycb_004_sugar_box")
+
+
+@functools.lru_cache(maxsize=1)
+def _default_library() -> "ObjectLibrary":
+    return ObjectLibrary(cache_dir=".cache/objects")  # names and categories only: nothing is built
+
+
+def default_category_of(name: str) -> str:
+    """The category the default library (seed 0) gives ``name`` (``cone_012`` -> ``cone``, ``ycb_065_a_cups`` ->
+    ``ycb_cup``), for records that hold only object names; a name it does not know (a folder mesh, another
+    library's object) is its own category."""
+    try:
+        return _default_library().category_of(name)
+    except KeyError:
+        return name
 
 
 def quick_object_names() -> list[str]:
