@@ -21,12 +21,26 @@ from graspgf_drake.task.observation import Observation
 
 class GraspGFPrimitivePolicy:
     """a^p as the action. ``start_step`` > 0 holds the fingers until that tick: a fixed "when" in
-    place of the residual policy's learned one (an ablation; the paper's "w/o RL" is start_step=0)."""
+    place of the residual policy's learned one (an ablation; the paper's "w/o RL" is start_step=0).
+    ``near_distance`` (m) holds them instead while the wrist is farther than that from the object's
+    nearest cloud point (the observation's own cloud and wrist pose): a "when" by distance, not time."""
 
-    def __init__(self, model, t: float = PRIMITIVE_T, jit: bool = True, start_step: int = 0):
+    def __init__(self, model, t: float = PRIMITIVE_T, jit: bool = True, start_step: int = 0,
+                 near_distance: float | None = None):
+        if near_distance is not None and not (np.isfinite(near_distance) and near_distance > 0):
+            raise ValueError(f"near_distance {near_distance!r}: must be a positive distance in metres")
         self.model = model
         self.primitive = PrimitivePolicy(model, t=t, jit=jit)
         self.start_step = start_step
+        self.near_distance = near_distance
+
+    def holds(self, obs: Observation) -> bool:
+        """True while the gate keeps the fingers still (before ``start_step``, or farther than ``near_distance``)."""
+        if obs.step < self.start_step:
+            return True
+        if self.near_distance is None:
+            return False
+        return float(np.min(np.linalg.norm(np.asarray(obs.cloud) - obs.wrist_pose[:3], axis=1))) > self.near_distance
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", **kwargs) -> "GraspGFPrimitivePolicy":
@@ -42,7 +56,7 @@ class GraspGFPrimitivePolicy:
         return np.asarray(a, dtype=float).reshape(-1)
 
     def __call__(self, obs: Observation) -> np.ndarray:
-        if obs.step < self.start_step:
+        if self.holds(obs):
             return np.zeros(len(obs.joints))
         if obs.primitive_action is not None:  # in a Diagram: from the GraspGFPrimitive system's port
             return np.asarray(obs.primitive_action, dtype=float)

@@ -2,7 +2,8 @@
 
 ``scripted``: straight-line close to J* over the last ``close_steps`` ticks (privileged);
 ``primitive``: a^p every tick (the paper's "w/o RL"); ``primitive_timed``: a^p over the last
-``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``residual``: the trained
+``close_steps`` ticks only (GraspGF's "how" with a fixed "when"); ``primitive_near``: a^p while the
+wrist is within ``near_distance`` of the object's cloud (a "when" by distance); ``residual``: the trained
 residual policy on a^p (GraspGF's full method); ``residual_timed``: the same actor with
 ``primitive_timed``'s "when" (its action 0 before the last ``close_steps`` ticks; ours); ``ppo`` /
 ``ppo_goal`` / ``ilad``: the learned baselines (``ilad``: PPO with behaviour cloning of the scripted
@@ -20,7 +21,8 @@ from graspgf_drake.task.config import TaskConfig
 from graspgf_drake.task.scripted import CloseToJoints
 
 LEARNED = ("residual", "residual_timed", "ppo", "ppo_goal", "ilad", "no_scale", "no_residual")
-POLICIES = ("scripted", "primitive", "primitive_timed") + LEARNED
+POLICIES = ("scripted", "primitive", "primitive_timed", "primitive_near") + LEARNED
+NEAR_DISTANCE = 0.18  # m: primitive_near's default, the best of 0.10-0.22 on 80 training episodes (category_coverage/PLAN.md, N)
 
 
 def learned_mode(kind: str) -> str:
@@ -36,10 +38,10 @@ def learned_checkpoint(kind: str) -> Path:
 
 
 def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None,
-                residual_checkpoint: Path | None = None):
+                residual_checkpoint: Path | None = None, near_distance: float | None = None):
     """The policy called ``kind`` (see the module docstring) for the task ``task`` (default: the paper's).
     ``checkpoint``: the primitive's score network (None: the committed one; for a learned policy, the
-    primitive.pt beside its checkpoint)."""
+    primitive.pt beside its checkpoint). ``near_distance``: ``primitive_near``'s distance (m; None: NEAR_DISTANCE)."""
     task = task or TaskConfig()
     horizon = task.horizon
     if kind == "scripted":
@@ -50,6 +52,11 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
         from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
         start = horizon - close_steps if kind == "primitive_timed" else 0
         return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or PRIMITIVE_CHECKPOINT, start_step=start)
+    if kind == "primitive_near":
+        from systems.graspgf_primitive import GraspGFPrimitivePolicy
+        from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
+        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or PRIMITIVE_CHECKPOINT,
+                                                      near_distance=near_distance or NEAR_DISTANCE)
     if kind in LEARNED:
         from systems.residual_policy import ResidualPolicy
         path = residual_checkpoint or learned_checkpoint(kind)

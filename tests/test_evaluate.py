@@ -244,6 +244,20 @@ def test_missing_checkpoint_is_one_line(tmp_path, capsys):
     assert "policy primitive: checkpoint" in err and "does not exist" in err
 
 
+def test_near_distance_is_checked_and_kept_with_the_folder(tmp_path, capsys):
+    """--near-distance must be a positive number of metres, and a folder made with another distance (or none)
+    is not resumed with this one."""
+    import json
+    for bad in ("0", "-0.1", "nan"):
+        rc, err = _cli(["--policies", "primitive_near", "--near-distance", bad, "--out", str(tmp_path)], capsys)
+        assert rc == 1 and len(err.splitlines()) == 1 and "--near-distance" in err and "positive" in err
+    (tmp_path / "run.json").write_text(json.dumps({"settings": {"rounds": 5, "close_steps": 25, "scenario": None,
+                                                                "near_distance": 0.1}}))
+    rc, err = _cli(["--policies", "primitive_near", "--near-distance", "0.2", "--splits", "seen_unseen",
+                    "--objects", "1", "--out", str(tmp_path)], capsys)
+    assert rc == 1 and "near_distance = 0.1" in err and "0.2" in err
+
+
 def test_missing_split_and_unknown_policy_are_one_line(tmp_path, capsys):
     rc, err = _cli(["--policies", "scripted", "--splits", "nosuch", "--out", str(tmp_path)], capsys)
     assert rc == 1 and len(err.splitlines()) == 1 and "split nosuch: no grasp file" in err

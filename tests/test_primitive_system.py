@@ -64,6 +64,28 @@ def test_timed_primitive_waits(policy):
     assert np.max(np.abs(timed(obs))) == pytest.approx(1.0)
 
 
+def test_near_primitive_waits_until_the_wrist_is_near_the_cloud(policy):
+    """primitive_near: 0 while the wrist is farther than near_distance from the nearest cloud point, a^p once
+    it is nearer (whatever the tick); a bad distance is refused; make_policy gives the default distance."""
+    from graspgf_drake.task.observation import Observation
+    from systems.policies import NEAR_DISTANCE, make_policy
+    near = GraspGFPrimitivePolicy(policy.model, near_distance=0.10)
+    cloud = _cloud()  # a 3 cm sphere around (0, 0, 0.05): its nearest point to (0, -y, 0.05) is 0.03 m closer
+    obs = Observation(joints=hd.open_hand(), underactuated=np.zeros(4), targets=hd.open_hand(),
+                      wrist_pose=np.array([0, -0.14, 0.05, 1, 0, 0, 0.0]), wrist_history=np.zeros((5, 7)),
+                      cloud=cloud, step=40)
+    assert near.holds(obs) and np.all(near(obs) == 0)          # ~0.11 m from the surface, at tick 40
+    obs.wrist_pose = np.array([0, -0.12, 0.05, 1, 0, 0, 0.0])   # ~0.09 m
+    obs.step = 2
+    assert not near.holds(obs) and np.max(np.abs(near(obs))) == pytest.approx(1.0)
+    np.testing.assert_allclose(near(obs), policy(obs))           # then exactly a^p
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="near_distance"):
+            GraspGFPrimitivePolicy(policy.model, near_distance=bad)
+    assert make_policy("primitive_near", None).near_distance == NEAR_DISTANCE
+    assert make_policy("primitive_near", None, near_distance=0.2).near_distance == 0.2
+
+
 def test_exported_checkpoint_is_small_and_loads(policy, tmp_path):
     model = policy.model
     src = save_checkpoint({"config": model.cfg.to_dict() if hasattr(model, "cfg") else ScoreNetConfig().to_dict(),
