@@ -116,7 +116,8 @@ class EpisodeRunner:
         from graspgf_drake.evaluation.noise import WithObservationFilter, WristNoise
 
         policy = make_policy(method.policy, close_steps=self.close_steps, task=self.scenario.task,
-                             near_distance=self.near_distance, **policy_checkpoints(method.policy, self.checkpoints.get(method.policy)))
+                             near_distance=self.near_distance,
+                             **policy_checkpoints(method.policy, self.checkpoints.get(method.policy)))
         noise = None
         if method.noise:
             noise = WristNoise(method.noise, method.noise, horizon=self.scenario.task.horizon)
