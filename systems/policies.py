@@ -22,7 +22,8 @@ from graspgf_drake.task.scripted import CloseToJoints
 
 LEARNED = ("residual", "residual_timed", "ppo", "ppo_goal", "ilad", "no_scale", "no_residual")
 POLICIES = ("scripted", "primitive", "primitive_timed", "primitive_near") + LEARNED
-NEAR_DISTANCE = 0.18  # m: primitive_near's default, the best of 0.10-0.22 on 80 training episodes (category_coverage/PLAN.md, N)
+# m: primitive_near's default, the best of 0.10-0.22 m on 80 training episodes (docs/results/category_coverage/PLAN.md, N)
+NEAR_DISTANCE = 0.18
 
 
 def learned_mode(kind: str) -> str:

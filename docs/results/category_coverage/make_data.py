@@ -26,8 +26,9 @@ extra = gds.GraspDataset.empty()
 for path in sys.argv[2:]:
     extra = extra.extend(gds.load(path))
 evaluated = set(map(str, unseen.object_names))
-if evaluated & set(map(str, extra.object_names)):
-    raise SystemExit(f"extra files hold objects of unseen_category.npz: {sorted(evaluated & set(map(str, extra.object_names)))}")
+overlap = evaluated & set(map(str, extra.object_names))
+if overlap:
+    raise SystemExit(f"extra files hold objects of unseen_category.npz: {sorted(overlap)}")
 gds.save(train.extend(first).extend(extra), out)
 cats = {}
 for n in first.object_names:
