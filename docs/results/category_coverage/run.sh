@@ -36,3 +36,6 @@ python -m graspgf_drake.evaluate --policies primitive:nocoll --checkpoint checkp
 python -m graspgf_drake.evaluation.runs "time-gated primitive=docs/results:primitive_timed" \
     "default primitive, nocoll=$B/first_nocoll_default:primitive:nocoll" "scripted closer (privileged J*)=docs/results:scripted" \
     --categories --out $B/runs_first_nocoll > /dev/null
+# D4 (PLAN.md addendum 3): the privileged closer with collisions off until the lift, fresh unseen categories
+python -m graspgf_drake.evaluate --policies scripted:nocoll --splits unseen_category --objects-from 40 --seeds 0 --rounds 2 \
+    --workers 2 --no-progress --out $B/fresh_nocoll_scripted
