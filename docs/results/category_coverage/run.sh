@@ -39,3 +39,6 @@ python -m graspgf_drake.evaluation.runs "time-gated primitive=docs/results:primi
 # D4 (PLAN.md addendum 3): the privileged closer with collisions off until the lift, fresh unseen categories
 python -m graspgf_drake.evaluate --policies scripted:nocoll --splits unseen_category --objects-from 40 --seeds 0 --rounds 2 \
     --workers 2 --no-progress --out $B/fresh_nocoll_scripted
+# D5 (PLAN.md addendum 4): the privileged closer with collisions on, closing over the last 15 ticks
+python -m graspgf_drake.evaluate --policies scripted --close-steps 15 --splits unseen_category --objects-from 40 --seeds 0 \
+    --rounds 2 --workers 2 --no-progress --out $B/fresh_scripted_k15
