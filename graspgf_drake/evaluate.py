@@ -84,7 +84,7 @@ class EpisodeRunner:
 
     def __init__(self, datasets: dict, scenario_path, cache_dir: str, checkpoints: dict, close_steps: int,
                  library: dict | None = None, max_cached: int = 6, checkpoint_sha256: dict | None = None,
-                 near_distance: float | None = None):
+                 near_distance: float | None = None, thumb_close_steps: int | None = None):
         """``library``: ObjectLibrary arguments (``ObjectLibrary.config()``: folders, units, scale), so the
         workers resolve object names as the parent did; default the standard library in ``cache_dir``.
         ``checkpoint_sha256``: policy -> its checkpoint's sha256, written into each of its episode records so
@@ -99,6 +99,7 @@ class EpisodeRunner:
         self.checkpoint_sha256 = dict(checkpoint_sha256 or {})
         self.close_steps = close_steps
         self.near_distance = near_distance
+        self.thumb_close_steps = thumb_close_steps
         self.samplers: dict[str, RoundSampler] = {}
         self._episodes: OrderedDict = OrderedDict()
         self.max_cached = max_cached
@@ -116,7 +117,7 @@ class EpisodeRunner:
         from graspgf_drake.evaluation.noise import WithObservationFilter, WristNoise
 
         policy = make_policy(method.policy, close_steps=self.close_steps, task=self.scenario.task,
-                             near_distance=self.near_distance,
+                             near_distance=self.near_distance, thumb_close_steps=self.thumb_close_steps,
                              **policy_checkpoints(method.policy, self.checkpoints.get(method.policy)))
         noise = None
         if method.noise:
@@ -479,6 +480,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--near-distance", type=float, default=None, metavar="M",
                     help="primitive_near: act while the wrist is within M metres of the object's cloud "
                          "(default systems.policies.NEAR_DISTANCE)")
+    ap.add_argument("--thumb-close-steps", type=int, default=None, metavar="K",
+                    help="primitive_timed: the thumb's joints act over the last K ticks only (<= --close-steps; "
+                         "default: as the other joints)")
     ap.add_argument("--scenario", type=Path, default=None, help="scenario YAML (default: floating wrist)")
     ap.add_argument("--cache-dir", type=Path, default=Path(".cache/objects"))
     from graspgf_drake.grasps.synthesize import SynthesisSettings
@@ -554,7 +558,8 @@ def _report(args, out: Path, meta: dict, replays: list[Path]) -> Path:
                   f"{s.get('objects') or 'all'}{f' from object {start} (0-based) of each file' if start else ''}, "
                   f"test trajectory patterns, scenario `{s.get('scenario') or 'default'}`, "
                   f"close steps {s.get('close_steps')}"
-                  + (f", near distance {s['near_distance']:g} m" if s.get("near_distance") else ""))
+                  + (f", near distance {s['near_distance']:g} m" if s.get("near_distance") else "")
+                  + (f", thumb close steps {s['thumb_close_steps']}" if s.get("thumb_close_steps") else ""))
     for inv in meta.get("invocations", []):
         if inv.get("episodes"):
             header.append(f"- rollouts: {inv['episodes']} episodes in {inv['wall_s']:.0f} s with {inv['workers']} "
@@ -652,6 +657,9 @@ def _main(args, argv) -> int:
         raise EvalError(f"--objects {args.objects}: must be >= 1")
     if args.near_distance is not None and not (math.isfinite(args.near_distance) and args.near_distance > 0):
         raise EvalError(f"--near-distance {args.near_distance}: must be a positive distance in metres")
+    if args.thumb_close_steps is not None and not 1 <= args.thumb_close_steps <= args.close_steps:
+        raise EvalError(f"--thumb-close-steps {args.thumb_close_steps}: must be between 1 and --close-steps "
+                        f"({args.close_steps})")
     if args.objects_from < 0:
         raise EvalError(f"--objects-from {args.objects_from}: must be >= 0")
     if args.ray_address and args.backend != "ray":
@@ -690,7 +698,7 @@ def _main(args, argv) -> int:
     for pol in sorted({m.policy for m in methods}):  # a checkpoint that does not load: one line, here
         try:
             make_policy(pol, close_steps=args.close_steps, task=task, near_distance=args.near_distance,
-                        **policy_checkpoints(pol, checkpoints.get(pol)))
+                        thumb_close_steps=args.thumb_close_steps, **policy_checkpoints(pol, checkpoints.get(pol)))
         except Exception as e:  # noqa: BLE001 - whatever the policy's loader raises
             raise EvalError(f"policy {pol}: cannot be made from {checkpoints.get(pol)} "
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
@@ -698,10 +706,12 @@ def _main(args, argv) -> int:
     # settings a resumed run must share (checked before a folder's grasp synthesis, which may take long)
     settings = {"seeds": args.seeds, "rounds": args.rounds, "objects": args.objects,
                 "objects_from": args.objects_from, "close_steps": args.close_steps,
-                "scenario": str(args.scenario) if args.scenario else None, "near_distance": args.near_distance}
+                "scenario": str(args.scenario) if args.scenario else None, "near_distance": args.near_distance,
+                "thumb_close_steps": args.thumb_close_steps}
     old = json.loads(meta_path.read_text()) if meta_path.is_file() else None
     if old is not None:
-        for k in ("rounds", "close_steps", "scenario", "near_distance"):  # near_distance: absent in older folders
+        for k in ("rounds", "close_steps", "scenario", "near_distance", "thumb_close_steps"):  # the last two: absent
+            # in older folders (None)
             if old.get("settings", {}).get(k) != settings[k]:
                 raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
                                 f"{settings[k]!r}; use another --out or delete {out}")
@@ -820,7 +830,7 @@ def _main(args, argv) -> int:
     init = {"datasets": datasets, "scenario_path": args.scenario, "cache_dir": str(args.cache_dir),
             "library": lib.config(), "checkpoints": {p: str(v) for p, v in checkpoints.items()},
             "checkpoint_sha256": {p: d for p, (_, d) in ck_meta.items()}, "close_steps": args.close_steps,
-            "near_distance": args.near_distance}
+            "near_distance": args.near_distance, "thumb_close_steps": args.thumb_close_steps}
     with ResultStore(out / "episodes.jsonl") as store:
         if store.torn_bytes:
             print(f"{out / 'episodes.jsonl'}: cut off a torn last line ({store.torn_bytes} bytes) of a killed run",

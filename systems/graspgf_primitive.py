@@ -16,19 +16,26 @@ import numpy as np
 
 from graspgf_drake.score.checkpoint import load_score_model
 from graspgf_drake.score.primitive import PRIMITIVE_T, PrimitivePolicy
+from graspgf_drake import hand_description as hd
 from graspgf_drake.task.observation import Observation
+
+THUMB = np.array([j.startswith("rh_TH") for j in hd.ACTUATED_JOINTS])  # the thumb's five actuated joints
 
 
 class GraspGFPrimitivePolicy:
     """a^p as the action. ``start_step`` > 0 holds the fingers until that tick: a fixed "when" in
     place of the residual policy's learned one (an ablation; the paper's "w/o RL" is start_step=0).
     ``near_distance`` (m) holds them instead while the wrist is farther than that from the object's
-    nearest cloud point (the observation's own cloud and wrist pose): a "when" by distance, not time."""
+    nearest cloud point (the observation's own cloud and wrist pose): a "when" by distance, not time.
+    ``thumb_start_step`` (>= ``start_step``) holds the thumb's joints longer, until that tick: a per-joint "when"."""
 
     def __init__(self, model, t: float = PRIMITIVE_T, jit: bool = True, start_step: int = 0,
-                 near_distance: float | None = None):
+                 near_distance: float | None = None, thumb_start_step: int | None = None):
         if near_distance is not None and not (np.isfinite(near_distance) and near_distance > 0):
             raise ValueError(f"near_distance {near_distance!r}: must be a positive distance in metres")
+        if thumb_start_step is not None and thumb_start_step < start_step:
+            raise ValueError(f"thumb_start_step {thumb_start_step} is before start_step {start_step}")
+        self.thumb_start_step = thumb_start_step
         self.model = model
         self.primitive = PrimitivePolicy(model, t=t, jit=jit)
         self.start_step = start_step
@@ -59,8 +66,12 @@ class GraspGFPrimitivePolicy:
         if self.holds(obs):
             return np.zeros(len(obs.joints))
         if obs.primitive_action is not None:  # in a Diagram: from the GraspGFPrimitive system's port
-            return np.asarray(obs.primitive_action, dtype=float)
-        return self.primitive_action(obs)
+            a = np.array(obs.primitive_action, dtype=float)
+        else:
+            a = np.array(self.primitive_action(obs), dtype=float)
+        if self.thumb_start_step is not None and obs.step < self.thumb_start_step:
+            a[THUMB] = 0.0
+        return a
 
     def batch(self, joints: np.ndarray, clouds: np.ndarray, wrist_poses: np.ndarray) -> np.ndarray:
         """Batched a^p for vectorised rollouts: joints (B,18), clouds (B,N,3), wrist poses (B,7)."""

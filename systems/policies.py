@@ -39,10 +39,12 @@ def learned_checkpoint(kind: str) -> Path:
 
 
 def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task: TaskConfig | None = None,
-                residual_checkpoint: Path | None = None, near_distance: float | None = None):
+                residual_checkpoint: Path | None = None, near_distance: float | None = None,
+                thumb_close_steps: int | None = None):
     """The policy called ``kind`` (see the module docstring) for the task ``task`` (default: the paper's).
     ``checkpoint``: the primitive's score network (None: the committed one; for a learned policy, the
-    primitive.pt beside its checkpoint). ``near_distance``: ``primitive_near``'s distance (m; None: NEAR_DISTANCE)."""
+    primitive.pt beside its checkpoint). ``near_distance``: ``primitive_near``'s distance (m; None: NEAR_DISTANCE).
+    ``thumb_close_steps``: ``primitive_timed``'s thumb acts over the last K ticks only (None: as the other joints)."""
     task = task or TaskConfig()
     horizon = task.horizon
     if kind == "scripted":
@@ -52,7 +54,9 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
         from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
         start = horizon - close_steps if kind == "primitive_timed" else 0
-        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or PRIMITIVE_CHECKPOINT, start_step=start)
+        thumb = horizon - thumb_close_steps if kind == "primitive_timed" and thumb_close_steps is not None else None
+        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or PRIMITIVE_CHECKPOINT, start_step=start,
+                                                      thumb_start_step=thumb)
     if kind == "primitive_near":
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
         from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT

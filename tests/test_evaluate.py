@@ -246,7 +246,7 @@ def test_missing_checkpoint_is_one_line(tmp_path, capsys):
 
 def test_near_distance_is_checked_and_kept_with_the_folder(tmp_path, capsys):
     """--near-distance must be a positive number of metres, and a folder made with another distance (or none)
-    is not resumed with this one."""
+    is not resumed with this one; --thumb-close-steps must lie in 1..--close-steps."""
     import json
     for bad in ("0", "-0.1", "nan"):
         rc, err = _cli(["--policies", "primitive_near", "--near-distance", bad, "--out", str(tmp_path)], capsys)
@@ -256,6 +256,9 @@ def test_near_distance_is_checked_and_kept_with_the_folder(tmp_path, capsys):
     rc, err = _cli(["--policies", "primitive_near", "--near-distance", "0.2", "--splits", "seen_unseen",
                     "--objects", "1", "--out", str(tmp_path)], capsys)
     assert rc == 1 and "near_distance = 0.1" in err and "0.2" in err
+    for bad in ("0", "26"):
+        rc, err = _cli(["--policies", "primitive_timed", "--thumb-close-steps", bad, "--out", str(tmp_path)], capsys)
+        assert rc == 1 and "--thumb-close-steps" in err and "between 1 and --close-steps (25)" in err
 
 
 def test_missing_split_and_unknown_policy_are_one_line(tmp_path, capsys):

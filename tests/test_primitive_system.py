@@ -86,6 +86,30 @@ def test_near_primitive_waits_until_the_wrist_is_near_the_cloud(policy):
     assert make_policy("primitive_near", None, near_distance=0.2).near_distance == 0.2
 
 
+def test_thumb_later_holds_only_the_thumb_until_its_tick(policy):
+    """primitive_timed with thumb_close_steps: before the gate nothing moves; between the gate and the thumb's
+    tick a^p for the 13 finger joints and 0 for the thumb's five; after it, all of a^p."""
+    from graspgf_drake.task.observation import Observation
+    from systems.graspgf_primitive import THUMB
+    from systems.policies import make_policy
+    assert THUMB.sum() == 5 and all(j.startswith("rh_TH") for j, t in zip(hd.ACTUATED_JOINTS, THUMB) if t)
+    late = GraspGFPrimitivePolicy(policy.model, start_step=25, thumb_start_step=35)
+    obs = Observation(joints=hd.open_hand(), underactuated=np.zeros(4), targets=hd.open_hand(),
+                      wrist_pose=np.array([0, -0.1, 0.06, 1, 0, 0, 0.0]), wrist_history=np.zeros((5, 7)),
+                      cloud=_cloud(), step=10)
+    assert np.all(late(obs) == 0)
+    obs.step = 30
+    full = policy(obs)
+    np.testing.assert_allclose(late(obs)[~THUMB], full[~THUMB])
+    assert np.all(late(obs)[THUMB] == 0) and np.any(full[THUMB] != 0)
+    obs.step = 40
+    np.testing.assert_allclose(late(obs), full)
+    with pytest.raises(ValueError, match="before start_step"):
+        GraspGFPrimitivePolicy(policy.model, start_step=25, thumb_start_step=20)
+    assert make_policy("primitive_timed", None, thumb_close_steps=10).thumb_start_step == 40
+    assert make_policy("primitive_timed", None).thumb_start_step is None
+
+
 def test_exported_checkpoint_is_small_and_loads(policy, tmp_path):
     model = policy.model
     src = save_checkpoint({"config": model.cfg.to_dict() if hasattr(model, "cfg") else ScoreNetConfig().to_dict(),
