@@ -17,7 +17,8 @@ import numpy as np
 
 from graspgf_drake.evaluation import paper
 from graspgf_drake.evaluation.plan import SPLITS, Method
-from graspgf_drake.evaluation.stats import FAILURE_MODES, KNOCKED_CM, Cell, cells, failure_modes, intent_shares
+from graspgf_drake.evaluation.stats import (FAILURE_MODES, KNOCKED_CM, Cell, by_category, cells, failure_modes,
+                                            intent_shares)
 
 SPLIT_TITLE = {"train": "Training instances", "seen_unseen": "Seen category, unseen instances",
                "unseen_category": "Unseen category instances"}
@@ -233,22 +234,19 @@ def _per_category(records: list[dict], splits: list[str]) -> list[str]:
 
     md = ["## Success per object category", "",
           "Successes / episodes of each method per object category (ours; the paper has no such table).", ""]
+    kept = [r for r in records if not r.get("error") and not Method.parse(r["method"]).noise]
+    counts = by_category(kept, default_category_of)
     tables = 0
     for s in splits:
-        mine = [r for r in records if r["split"] == s and not r.get("error") and not Method.parse(r["method"]).noise]
-        methods = list(dict.fromkeys(r["method"] for r in mine))
-        count: dict[tuple[str, str], list[int]] = {}
+        mine = {(m, cat): c for (m, split, cat), c in counts.items() if split == s}
+        methods = list(dict.fromkeys(r["method"] for r in kept if r["split"] == s))
         objects: dict[str, set] = {}
-        for r in mine:
-            cat = default_category_of(r["object"])
-            objects.setdefault(cat, set()).add(r["object"])
-            c = count.setdefault((cat, r["method"]), [0, 0])
-            c[0] += bool(r["success"])
-            c[1] += 1
+        for (_, cat), c in mine.items():
+            objects.setdefault(cat, set()).update(c["objects"])
         if not objects or all(len(v) == 1 for v in objects.values()):
             continue
-        rows = [[cat, len(objects[cat])] + [f"{count[(cat, m)][0]} / {count[(cat, m)][1]}" if (cat, m) in count else "-"
-                                            for m in methods] for cat in sorted(objects)]
+        rows = [[cat, len(objects[cat])] + [f"{mine[(m, cat)]['successes']} / {mine[(m, cat)]['episodes']}"
+                                            if (m, cat) in mine else "-" for m in methods] for cat in sorted(objects)]
         md += [f"**{SPLIT_TITLE.get(s, s)}**", "", _table(["category", "objects", *methods], rows), ""]
         tables += 1
     return md if tables else []

@@ -33,7 +33,8 @@ from pathlib import Path
 
 from graspgf_drake.evaluation.compare import (CompareError, checkpoint_prefix, episode_of, exact_mcnemar_p,
                                               of_checkpoint, read_records, split_side)
-from graspgf_drake.evaluation.stats import FAILURE_MODES, failure_modes, rank_sum_exact_p, wilson_interval
+from graspgf_drake.evaluation.stats import (FAILURE_MODES, by_category, failure_modes, rank_sum_exact_p,
+                                            wilson_interval)
 from graspgf_drake.objects.library import default_category_of
 
 
@@ -171,24 +172,19 @@ def failures(runs: list[Run]) -> str:
 
 
 def categories(runs: list[Run], category_of=default_category_of) -> str:
-    """Per method, success per object category (within each split), summed over the method's runs: which
-    shapes a method fails on, where a split's mean hides it. Cells: successes / episodes and the rate."""
+    """Per method, success per object category (within each split), summed over the method's runs
+    (:func:`graspgf_drake.evaluation.stats.by_category`): which shapes a method fails on, where a split's mean
+    hides it. Cells: successes / episodes and the rate."""
     labels = list(dict.fromkeys(r.label for r in runs))
-    cols = sorted({(k[0], category_of(k[2])) for r in runs for k in r.outcomes})
+    counts = by_category([{**rec, "method": r.label} for r in runs for rec in r.records], category_of)
+    cols = sorted({(split, cat) for _, split, cat in counts})
     head = ["method", "runs", *(f"{split}: {cat}" for split, cat in cols)]
     lines = ["Success per object category, summed over each method's runs (successes / episodes):", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label in labels:
-        mine = [r for r in runs if r.label == label]
-        won = dict.fromkeys(cols, 0)
-        seen = dict.fromkeys(cols, 0)
-        for r in mine:
-            for k, s in r.outcomes.items():
-                col = (k[0], category_of(k[2]))
-                won[col] += bool(s)
-                seen[col] += 1
-        cells = [f"{won[c]} / {seen[c]} ({100 * won[c] / seen[c]:.0f} %)" if seen[c] else "-" for c in cols]
-        lines.append(f"| {label} | {len(mine)} | " + " | ".join(cells) + " |")
+        cells = [f"{c['successes']} / {c['episodes']} ({100 * c['successes'] / c['episodes']:.0f} %)"
+                 if (c := counts.get((label, *col))) else "-" for col in cols]
+        lines.append(f"| {label} | {sum(r.label == label for r in runs)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

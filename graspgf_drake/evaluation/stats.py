@@ -240,3 +240,16 @@ def failure_modes(records: list[dict], success_height: float | None = None) -> d
         else:
             c["dropped"] += 1
     return dict(sorted(out.items()))
+
+
+def by_category(records: list[dict], category_of) -> dict[tuple[str, str, str], dict]:
+    """(method, split, category) -> ``{"successes", "episodes", "objects"}`` (objects: the set of object names),
+    with ``category_of(object name)`` giving the category; every record counts (filter errored or noisy ones first)."""
+    out: dict[tuple[str, str, str], dict] = {}
+    for r in records:
+        c = out.setdefault((r["method"], r["split"], category_of(r["object"])),
+                           {"successes": 0, "episodes": 0, "objects": set()})
+        c["successes"] += bool(r["success"])
+        c["episodes"] += 1
+        c["objects"].add(r["object"])
+    return dict(sorted(out.items()))
