@@ -82,10 +82,11 @@ def registered_policies() -> list[str]:
 class EpisodeRunner:
     """Runs episodes by key; keeps up to ``max_cached`` Diagrams, one per (method, object)."""
 
-    def __init__(self, datasets: dict, scenario_path, cache_dir: str, checkpoints: dict, close_steps: int,
-                 library: dict | None = None, max_cached: int = 6, checkpoint_sha256: dict | None = None,
-                 near_distance: float | None = None, thumb_close_steps: int | None = None):
-        """``library``: ObjectLibrary arguments (``ObjectLibrary.config()``: folders, units, scale), so the
+    def __init__(self, datasets: dict, scenario_path, cache_dir: str, checkpoints: dict, policy_options: dict,
+                 library: dict | None = None, max_cached: int = 6, checkpoint_sha256: dict | None = None):
+        """``policy_options``: ``systems.policies.make_policy``'s keyword options (``close_steps``,
+        ``near_distance``, ``thumb_close_steps``), the same for every policy.
+        ``library``: ObjectLibrary arguments (``ObjectLibrary.config()``: folders, units, scale), so the
         workers resolve object names as the parent did; default the standard library in ``cache_dir``.
         ``checkpoint_sha256``: policy -> its checkpoint's sha256, written into each of its episode records so
         an episode names the weights that made it even after ``--replace`` moves it aside."""
@@ -97,9 +98,7 @@ class EpisodeRunner:
         self.datasets = datasets
         self.checkpoints = checkpoints
         self.checkpoint_sha256 = dict(checkpoint_sha256 or {})
-        self.close_steps = close_steps
-        self.near_distance = near_distance
-        self.thumb_close_steps = thumb_close_steps
+        self.policy_options = dict(policy_options)
         self.samplers: dict[str, RoundSampler] = {}
         self._episodes: OrderedDict = OrderedDict()
         self.max_cached = max_cached
@@ -107,7 +106,7 @@ class EpisodeRunner:
     def sampler(self, split: str) -> RoundSampler:
         if split not in self.samplers:
             ds = self.datasets[split]
-            names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+            names = ds.names_with_grasps()
             self.samplers[split] = RoundSampler(ds, _LazyObjects(self.lib, names), pattern_split="test", mix=False,
                                                 task=self.scenario.task)
         return self.samplers[split]
@@ -116,8 +115,7 @@ class EpisodeRunner:
         from systems.policies import make_policy
         from graspgf_drake.evaluation.noise import WithObservationFilter, WristNoise
 
-        policy = make_policy(method.policy, close_steps=self.close_steps, task=self.scenario.task,
-                             near_distance=self.near_distance, thumb_close_steps=self.thumb_close_steps,
+        policy = make_policy(method.policy, task=self.scenario.task, **self.policy_options,
                              **policy_checkpoints(method.policy, self.checkpoints.get(method.policy)))
         noise = None
         if method.noise:
@@ -695,23 +693,23 @@ def _main(args, argv) -> int:
     from systems.policies import make_policy
 
     task = load_scenario(args.scenario).task
+    # make_policy's options from the command line: each episode's policy, the settings a resumed run must share
+    policy_options = {"close_steps": args.close_steps, "near_distance": args.near_distance,
+                      "thumb_close_steps": args.thumb_close_steps}
     for pol in sorted({m.policy for m in methods}):  # a checkpoint that does not load: one line, here
         try:
-            make_policy(pol, close_steps=args.close_steps, task=task, near_distance=args.near_distance,
-                        thumb_close_steps=args.thumb_close_steps, **policy_checkpoints(pol, checkpoints.get(pol)))
+            make_policy(pol, task=task, **policy_options, **policy_checkpoints(pol, checkpoints.get(pol)))
         except Exception as e:  # noqa: BLE001 - whatever the policy's loader raises
             raise EvalError(f"policy {pol}: cannot be made from {checkpoints.get(pol)} "
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
 
     # settings a resumed run must share (checked before a folder's grasp synthesis, which may take long)
     settings = {"seeds": args.seeds, "rounds": args.rounds, "objects": args.objects,
-                "objects_from": args.objects_from, "close_steps": args.close_steps,
-                "scenario": str(args.scenario) if args.scenario else None, "near_distance": args.near_distance,
-                "thumb_close_steps": args.thumb_close_steps}
+                "objects_from": args.objects_from, **policy_options,
+                "scenario": str(args.scenario) if args.scenario else None}
     old = json.loads(meta_path.read_text()) if meta_path.is_file() else None
     if old is not None:
-        for k in ("rounds", "close_steps", "scenario", "near_distance", "thumb_close_steps"):  # the last two: absent
-            # in older folders (None)
+        for k in ("rounds", *policy_options, "scenario"):  # an option absent in an older folder reads as None
             if old.get("settings", {}).get(k) != settings[k]:
                 raise EvalError(f"{out}: its results were made with {k} = {old['settings'].get(k)!r}, not "
                                 f"{settings[k]!r}; use another --out or delete {out}")
@@ -764,7 +762,7 @@ def _main(args, argv) -> int:
     for split in splits:
         path = files.get(split, REPO / "datasets" / "grasps" / f"{split}.npz")
         ds, digest = _load_split(split, path)
-        names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+        names = ds.names_with_grasps()
         if not names:
             raise EvalError(f"split {split}: {path} has no grasps")
         start = args.objects_from
@@ -829,8 +827,7 @@ def _main(args, argv) -> int:
     keys = plan(methods, objects, args.seeds, args.rounds)
     init = {"datasets": datasets, "scenario_path": args.scenario, "cache_dir": str(args.cache_dir),
             "library": lib.config(), "checkpoints": {p: str(v) for p, v in checkpoints.items()},
-            "checkpoint_sha256": {p: d for p, (_, d) in ck_meta.items()}, "close_steps": args.close_steps,
-            "near_distance": args.near_distance, "thumb_close_steps": args.thumb_close_steps}
+            "checkpoint_sha256": {p: d for p, (_, d) in ck_meta.items()}, "policy_options": policy_options}
     with ResultStore(out / "episodes.jsonl") as store:
         if store.torn_bytes:
             print(f"{out / 'episodes.jsonl'}: cut off a torn last line ({store.torn_bytes} bytes) of a killed run",

@@ -82,6 +82,11 @@ class GraspDataset:
             return np.zeros(0, dtype=np.int64)
         return np.flatnonzero(self.object_index == k[0])
 
+    def names_with_grasps(self) -> list[str]:
+        """The names of the objects that have at least one grasp, in the file's order (the order evaluation,
+        training and their ``--objects`` / ``--objects-from`` selections use)."""
+        return [str(n) for n in self.object_names if len(self.grasps_of(str(n)))]
+
     @classmethod
     def empty(cls) -> "GraspDataset":
         return cls(np.zeros((0, N_JOINTS)), np.zeros((0, 3)), np.zeros((0, 4)), np.zeros(0, np.int64),

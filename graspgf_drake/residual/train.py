@@ -305,7 +305,7 @@ def main(argv=None) -> int:
     else:
         config = residual_config(args)
     ds = dsio.load(args.data)
-    names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+    names = ds.names_with_grasps()
     if args.eval_data is None and args.holdout_objects > 0 and len(names) > args.holdout_objects:
         train_names, eval_names, eval_data = names[:-args.holdout_objects], names[-args.holdout_objects:], args.data
     else:

@@ -300,7 +300,7 @@ def main(argv=None) -> int:
     if not 0 < args.close_steps <= config.horizon:
         ap.error(f"--close-steps {args.close_steps}: expected 1 .. {config.horizon}")
     ds = dsio.load(args.data)
-    names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))]
+    names = ds.names_with_grasps()
     if args.objects:
         names = names[:args.objects]
     rng = np.random.default_rng(args.seed)

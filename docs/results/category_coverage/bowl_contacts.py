@@ -26,9 +26,9 @@ FRESH_FROM = 40
 
 def main(out: Path, policies: list[str]) -> None:
     ds = gds.load(REPO / "datasets/grasps/unseen_category.npz")
-    names = [str(n) for n in ds.object_names if len(ds.grasps_of(str(n)))][FRESH_FROM:]
+    names = ds.names_with_grasps()[FRESH_FROM:]
     bowls = [n for n in names if n.startswith("bowl_")]
-    runner = EpisodeRunner({"unseen_category": ds}, None, str(REPO / ".cache/objects"), {}, 25)
+    runner = EpisodeRunner({"unseen_category": ds}, None, str(REPO / ".cache/objects"), {}, {"close_steps": 25})
     rows = []
     for policy in policies:
         method = Method.parse(policy)
