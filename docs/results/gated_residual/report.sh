@@ -6,10 +6,10 @@
 # (G3, T2) and the failure modes summed over runs (G1), in runs_first/runs.md and runs_fresh/runs.md. PPO (5 runs) and
 # ILAD (3) ride along for context (not in the plan): the issue's target is the full method above PPO on every split.
 # TB (twentieth session): the blind actor trained with the gate, checkpoints/residual_120_gated_blind*.
-# Twenty-first session: the scripted closer (privileged J*) rides along too, every table gets the success per object
-# category (`--categories`), and training_signal_with_blind_first/ and _fresh/ add TB's four runs to the training signals.
 # Then (twentieth session) training_signal_first/ and _fresh/: the training signals of the eight runs trained with the gate
 # against their evaluated success.
+# Twenty-first session: the scripted closer (privileged J*) rides along too, every table gets the success per object
+# category (`--categories`), and training_signal_with_blind_first/ and _fresh/ add TB's four runs to the training signals.
 set -e
 cd "$(dirname "$0")/../../.." && source .venv/bin/activate
 B=docs/results/gated_residual
