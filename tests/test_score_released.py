@@ -70,7 +70,7 @@ def _linears(seq):
 def test_released_config_sizes():
     cfg = ScoreNetConfig.released()
     assert arch_config("released") == cfg and arch_config("small") == ScoreNetConfig() == ScoreNetConfig.small()
-    assert sorted(ARCHS) == ["released", "small"]
+    assert sorted(ARCHS) == ["released", "small", "wide"]
     with pytest.raises(ValueError, match="unknown architecture"):
         arch_config("huge")
     assert cfg.pointnet.n_points == 1024
@@ -107,6 +107,28 @@ def test_released_config_sizes():
     small = ScoreNet(ScoreNetConfig.small())
     assert small.fusion2 is None and small.state_dim == 18 and small.encoder.head is None
     assert sum(p.numel() for p in small.parameters()) == 1_305_938
+
+
+def test_wide_config_is_the_small_encoder_under_the_released_trunk():
+    cfg = ScoreNetConfig.wide()
+    assert arch_config("wide") == cfg and ScoreNetConfig.from_dict(cfg.to_dict()) == cfg
+    assert cfg.pointnet == ScoreNetConfig.small().pointnet and cfg.joint_encoding == "raw"
+    torch.manual_seed(0)
+    model = ScoreNet(cfg).eval()
+    small = ScoreNet(ScoreNetConfig.small())
+    assert [_linears(m) for m in model.encoder.sa_mlps] == [_linears(m) for m in small.encoder.sa_mlps]
+    assert _linears(model.joint_mlp) == [(18, 1024), (1024, 1024)]
+    assert _linears(model.fusion) == [(2048, 1024), (1024, 1024)]
+    assert _linears(model.fusion2) == [(2048, 1024), (1024, 18)]  # the condition (object 512 + time 512) again
+    assert {type(m) for m in model.modules() if isinstance(m, (torch.nn.ReLU, torch.nn.SiLU))} == {
+        torch.nn.ReLU, torch.nn.SiLU}  # ReLU in the encoder only, as in the small network
+    assert model.state_dim == 18 and sum(p.numel() for p in model.parameters()) == 6_776_402
+    # The primitive's fast path (folded trunk, TorchScript) gives the plain network's a^p.
+    ds = make_dataset(2, 8, seed=1)
+    a = primitive_action(model, ds.joints[:4], ds.clouds[0], ds.wrist_pos[:4], ds.wrist_quat[:4])
+    for jit in (False, True):
+        np.testing.assert_allclose(PrimitivePolicy(model, jit=jit)(ds.joints[:4], ds.clouds[0], ds.wrist_pos[:4],
+                                                                    ds.wrist_quat[:4]), a, atol=1e-5)
 
 
 # -- checkpoints ---------------------------------------------------------------------------------------

@@ -3,11 +3,11 @@
 Inputs (paper, Implementation Details): normalised joints J~ (B, 18), the object cloud o and the
 wrist pose b. The cloud is projected into the wrist frame inside the network (batched), encoded by
 PointNet++ into 512-D; the joints are encoded into 1024-D by an MLP; t by Gaussian Fourier features
-into 512-D. Two named variants (:data:`ARCHS`): ``small`` (the default config, raw joints, one trunk
-MLP to 18-D) and ``released`` (the authors' code: sin/cos joints, 36-D state and score, the condition
-concatenated again before the second trunk MLP). The output is divided by std(t)
-(score_sde's ``scale_by_sigma``): the network then predicts -z, an O(1) quantity at every noise
-level, instead of a score whose size grows like 1/std(t) as t -> 0.
+into 512-D. Three named variants (:data:`ARCHS`): ``small`` (the default config, raw joints, one trunk
+MLP to 18-D), ``released`` (the authors' code: sin/cos joints, 36-D state and score, the condition
+concatenated again before the second trunk MLP) and ``wide`` (small's encoder under released's trunk
+widths). The output is divided by std(t) (score_sde's ``scale_by_sigma``): the network then predicts -z,
+an O(1) quantity at every noise level, instead of a score whose size grows like 1/std(t) as t -> 0.
 
 The primitive action a^p built on this network lives in :mod:`graspgf_drake.score.primitive`.
 
@@ -100,6 +100,15 @@ class ScoreNetConfig:
         return cls(pointnet=pn, joint_hidden=1024, joint_dim=1024, time_dim=512, fourier_scale=30.0,
                    fusion=(1024, 1024), fusion2=(1024,), joint_encoding="sincos36", activation="relu")
 
+    @classmethod
+    def wide(cls) -> "ScoreNetConfig":
+        """The small network's encoder (512 points, SA 64 x 16 / 16 x 16) under the released network's
+        trunk widths: joints 1024 -> 1024, trunk 1024 -> 1024, the condition concatenated again,
+        1024 -> out; raw joints, SiLU. The trunk costs little beside the encoder on a CPU (~1.2x the
+        small network's training step, 6.8 M parameters), so it asks whether the primitive is
+        limited by its trunk's capacity at a price the CPU can pay."""
+        return cls(joint_hidden=1024, fusion=(1024, 1024), fusion2=(1024,))
+
     def to_dict(self) -> dict:
         return {"pointnet": self.pointnet.to_dict(), "joint_hidden": self.joint_hidden, "joint_dim": self.joint_dim,
                 "time_dim": self.time_dim, "fourier_scale": self.fourier_scale, "fusion": list(self.fusion),
@@ -118,7 +127,7 @@ class ScoreNetConfig:
         return cls(**d)
 
 
-ARCHS = {"small": ScoreNetConfig.small, "released": ScoreNetConfig.released}
+ARCHS = {"small": ScoreNetConfig.small, "wide": ScoreNetConfig.wide, "released": ScoreNetConfig.released}
 
 
 def arch_config(name: str) -> ScoreNetConfig:

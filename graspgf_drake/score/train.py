@@ -303,7 +303,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="without --val: hold out this fraction of --data's OBJECTS (all their grasps) for "
                         "validation (default 0.1; 0 = no validation)")
     p.add_argument("--arch", default="small", choices=sorted(ARCHS),
-                   help="score network: 'small' (today's, ~1 ms a^p) or 'released' (the authors' network)")
+                   help="score network: 'small' (the default primitive's, ~1 ms a^p), 'wide' (small's encoder, the "
+                        "released trunk widths) or 'released' (the authors' network)")
     p.add_argument("--out", required=True, type=Path, help="output folder (last.pt, loss.png); resumed if present")
     p.add_argument("--epochs", type=int, default=100)
     p.add_argument("--batch-size", type=int, default=256)
