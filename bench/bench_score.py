@@ -1,4 +1,4 @@
-"""Benchmark of the GraspGF score network variants (``small``, ``released``) on this machine.
+"""Benchmark of the GraspGF score network variants (``small``, ``wide``, ``released``) on this machine.
 
 Reports per variant: parameter count; a^p latency p50/p95 at batch 1 (eager ``primitive_action``,
 ``PrimitivePolicy`` with its folded trunk + TorchScript, and the trunk alone = an encoder-cache hit),
@@ -8,8 +8,9 @@ interpolated open hand -> J*), with the encoder cache at several tolerances and 
 centres (same weights): hit rate, per-tick latency p50/p95 and the cosine between a^p and the exact
 a^p (mean and 5th percentile). Use trained weights for the accuracy numbers (``--checkpoint-*``).
 
-    python bench/bench_score.py [--threads 1] [--arch small released] [--trajectories 8 --data grasps.npz]
-        [--checkpoint-small checkpoints/graspgf_primitive_1592.pt] [--checkpoint-released out/released/best.pt]
+    python bench/bench_score.py [--threads 1] [--arch small wide released] [--trajectories 8 --data grasps.npz]
+        [--checkpoint-small checkpoints/graspgf_primitive_1592.pt] [--checkpoint-wide W.pt]
+        [--checkpoint-released out/released/best.pt]
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from graspgf_drake import hand_description as hd
 from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
 from graspgf_drake.score.checkpoint import load_score_model
 from graspgf_drake.score.primitive import PrimitivePolicy, primitive_action
-from graspgf_drake.score.score_net import ScoreNet, arch_config
+from graspgf_drake.score.score_net import ARCHS, ScoreNet, arch_config
 from graspgf_drake.score.synthetic import make_dataset
 from graspgf_drake.score.train import TrainConfig, _Tensors, evaluate, train
 
@@ -116,12 +117,12 @@ def bench_arch(arch: str, a, dev, ds, episodes) -> None:
     cloud, q, pos, quat = ds.clouds[0], ds.joints, ds.wrist_pos, ds.wrist_quat
     policy = PrimitivePolicy(model)
     hit = PrimitivePolicy(model, encoder_cache=(1e9, 1e9))
-    n1 = a.calls if arch == "small" else max(50, a.calls // 5)
+    n1 = a.calls if arch != "released" else max(50, a.calls // 5)
     print(f"batch 1   eager primitive_action            {_pct(_times(lambda: primitive_action(model, q[0], cloud, pos[0], quat[0]), n1))}")
     print(f"batch 1   PrimitivePolicy (exact)           {_pct(_times(lambda: policy(q[0], cloud, pos[0], quat[0]), n1))}")
     print(f"batch 1   trunk only (encoder-cache hit)    {_pct(_times(lambda: hit(q[0], cloud, pos[0], quat[0]), a.calls))}")
     for b in (16, 64):
-        n = max(5, (a.calls // 10) if arch == "small" else (a.calls // (20 if b == 16 else 80)))
+        n = max(5, (a.calls // 10) if arch != "released" else (a.calls // (20 if b == 16 else 80)))
         ts = _times(lambda: policy(q[:b], cloud, pos[:b], quat[:b]), n, warmup=2)
         print(f"batch {b:<3d} PrimitivePolicy (exact)           {_pct(ts)}  ({b / np.median(ts) * 1e3:,.0f} a^p/s)")
 
@@ -166,12 +167,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--arch", nargs="+", default=["small", "released"], choices=["small", "released"])
+    p.add_argument("--arch", nargs="+", default=["small", "released"], choices=sorted(ARCHS))
     p.add_argument("--calls", type=int, default=500, help="batch-1 calls (released: a fifth)")
     p.add_argument("--train-steps", type=int, default=10)
     p.add_argument("--trajectories", type=int, default=0, help="approach episodes for the cache / centres accuracy")
     p.add_argument("--data", type=Path, help="grasp data set for the trajectories (default: synthetic)")
     p.add_argument("--checkpoint-small", default=str(PRIMITIVE_CHECKPOINT))
+    p.add_argument("--checkpoint-wide", default=None)
     p.add_argument("--checkpoint-released", default=None)
     p.add_argument("--encodings", action="store_true", help="also compare raw vs sincos joint encoding (tiny net)")
     a = p.parse_args()
