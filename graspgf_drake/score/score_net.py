@@ -3,11 +3,12 @@
 Inputs (paper, Implementation Details): normalised joints J~ (B, 18), the object cloud o and the
 wrist pose b. The cloud is projected into the wrist frame inside the network (batched), encoded by
 PointNet++ into 512-D; the joints are encoded into 1024-D by an MLP; t by Gaussian Fourier features
-into 512-D. Three named variants (:data:`ARCHS`): ``small`` (the default config, raw joints, one trunk
+into 512-D. Named variants (:data:`ARCHS`): ``small`` (the default config, raw joints, one trunk
 MLP to 18-D), ``released`` (the authors' code: sin/cos joints, 36-D state and score, the condition
-concatenated again before the second trunk MLP) and ``wide`` (small's encoder under released's trunk
-widths). The output is divided by std(t) (score_sde's ``scale_by_sigma``): the network then predicts -z,
-an O(1) quantity at every noise level, instead of a score whose size grows like 1/std(t) as t -> 0.
+concatenated again before the second trunk MLP), ``wide`` (small's encoder under released's trunk
+widths) and ``fine`` (small with twice the encoder's SA centres). The output is divided by std(t)
+(score_sde's ``scale_by_sigma``): the network then predicts -z, an O(1) quantity at every noise level,
+instead of a score whose size grows like 1/std(t) as t -> 0.
 
 The primitive action a^p built on this network lives in :mod:`graspgf_drake.score.primitive`.
 
@@ -109,6 +110,14 @@ class ScoreNetConfig:
         limited by its trunk's capacity at a price the CPU can pay."""
         return cls(joint_hidden=1024, fusion=(1024, 1024), fusion2=(1024,))
 
+    @classmethod
+    def fine(cls) -> "ScoreNetConfig":
+        """The small network with twice the encoder's resolution: SA 128 x 16 (r 0.04) and 32 x 16
+        (r 0.08) centres instead of 64 and 16, the same widths (~2.3x the small network's training
+        step): asks whether the coarse second layer (16 centres) limits a^p's grasp."""
+        pn = PointNet2Config(sa=(SAConfig(128, 0.04, 16, (32, 64)), SAConfig(32, 0.08, 16, (64, 128))))
+        return cls(pointnet=pn)
+
     def to_dict(self) -> dict:
         return {"pointnet": self.pointnet.to_dict(), "joint_hidden": self.joint_hidden, "joint_dim": self.joint_dim,
                 "time_dim": self.time_dim, "fourier_scale": self.fourier_scale, "fusion": list(self.fusion),
@@ -127,7 +136,8 @@ class ScoreNetConfig:
         return cls(**d)
 
 
-ARCHS = {"small": ScoreNetConfig.small, "wide": ScoreNetConfig.wide, "released": ScoreNetConfig.released}
+ARCHS = {"small": ScoreNetConfig.small, "wide": ScoreNetConfig.wide, "fine": ScoreNetConfig.fine,
+         "released": ScoreNetConfig.released}
 
 
 def arch_config(name: str) -> ScoreNetConfig:

@@ -304,7 +304,7 @@ def _parser() -> argparse.ArgumentParser:
                         "validation (default 0.1; 0 = no validation)")
     p.add_argument("--arch", default="small", choices=sorted(ARCHS),
                    help="score network: 'small' (the default primitive's, ~1 ms a^p), 'wide' (small's encoder, the "
-                        "released trunk widths) or 'released' (the authors' network)")
+                        "released trunk widths), 'fine' (small, twice the SA centres) or 'released' (the authors' network)")
     p.add_argument("--out", required=True, type=Path, help="output folder (last.pt, loss.png); resumed if present")
     p.add_argument("--epochs", type=int, default=100)
     p.add_argument("--batch-size", type=int, default=256)
