@@ -1,4 +1,4 @@
-"""Benchmark of the GraspGF score network variants (``small``, ``wide``, ``released``) on this machine.
+"""Benchmark of the GraspGF score network variants (``small``, ``wide``, ``fine``, ``released``) on this machine.
 
 Reports per variant: parameter count; a^p latency p50/p95 at batch 1 (eager ``primitive_action``,
 ``PrimitivePolicy`` with its folded trunk + TorchScript, and the trunk alone = an encoder-cache hit),
@@ -172,9 +172,10 @@ def main() -> None:
     p.add_argument("--train-steps", type=int, default=10)
     p.add_argument("--trajectories", type=int, default=0, help="approach episodes for the cache / centres accuracy")
     p.add_argument("--data", type=Path, help="grasp data set for the trajectories (default: synthetic)")
-    p.add_argument("--checkpoint-small", default=str(PRIMITIVE_CHECKPOINT))
-    p.add_argument("--checkpoint-wide", default=None)
-    p.add_argument("--checkpoint-released", default=None)
+    for arch in sorted(ARCHS):  # --checkpoint-small (default: the committed primitive), --checkpoint-wide, ...
+        given = "the committed primitive" if arch == "small" else "random weights"
+        p.add_argument(f"--checkpoint-{arch}", default=str(PRIMITIVE_CHECKPOINT) if arch == "small" else None,
+                       help=f"trained weights of the {arch!r} network (default: {given})")
     p.add_argument("--encodings", action="store_true", help="also compare raw vs sincos joint encoding (tiny net)")
     a = p.parse_args()
     torch.set_num_threads(a.threads)

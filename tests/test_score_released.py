@@ -4,6 +4,7 @@ files, the primitive's folded trunk and encoder cache, and the object-level vali
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -70,7 +71,7 @@ def _linears(seq):
 def test_released_config_sizes():
     cfg = ScoreNetConfig.released()
     assert arch_config("released") == cfg and arch_config("small") == ScoreNetConfig() == ScoreNetConfig.small()
-    assert sorted(ARCHS) == ["released", "small", "wide"]
+    assert sorted(ARCHS) == ["fine", "released", "small", "wide"]
     with pytest.raises(ValueError, match="unknown architecture"):
         arch_config("huge")
     assert cfg.pointnet.n_points == 1024
@@ -129,6 +130,21 @@ def test_wide_config_is_the_small_encoder_under_the_released_trunk():
     for jit in (False, True):
         np.testing.assert_allclose(PrimitivePolicy(model, jit=jit)(ds.joints[:4], ds.clouds[0], ds.wrist_pos[:4],
                                                                     ds.wrist_quat[:4]), a, atol=1e-5)
+
+
+def test_fine_config_doubles_the_encoders_centres_only():
+    cfg, small = ScoreNetConfig.fine(), ScoreNetConfig.small()
+    assert arch_config("fine") == cfg and ScoreNetConfig.from_dict(cfg.to_dict()) == cfg
+    assert [(s.n_centres, s.n_neighbours, s.mlp) for s in cfg.pointnet.sa] == [
+        (2 * s.n_centres, s.n_neighbours, s.mlp) for s in small.pointnet.sa]
+    assert dataclasses.replace(cfg, pointnet=small.pointnet) == small  # nothing else differs
+    torch.manual_seed(0)
+    model = ScoreNet(cfg).eval()
+    assert sum(p.numel() for p in model.parameters()) == 1_305_938  # centres add no weights
+    ds = make_dataset(2, 8, seed=1)
+    a = primitive_action(model, ds.joints[:3], ds.clouds[0], ds.wrist_pos[:3], ds.wrist_quat[:3])
+    np.testing.assert_allclose(PrimitivePolicy(model)(ds.joints[:3], ds.clouds[0], ds.wrist_pos[:3],
+                                                      ds.wrist_quat[:3]), a, atol=1e-5)
 
 
 # -- checkpoints ---------------------------------------------------------------------------------------
