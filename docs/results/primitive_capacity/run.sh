@@ -30,3 +30,21 @@ python -m graspgf_drake.evaluation.compare $B/fresh_nocoll:primitive:nocoll \
     $C/fresh_nocoll_default:primitive:nocoll --allow-unpaired --markdown $B/compare_fresh_nocoll_unseen.md
 python -m graspgf_drake.evaluation.compare $B/fresh_nocoll:primitive:nocoll \
     $C/fresh_nocoll_default_seen:primitive:nocoll --allow-unpaired --markdown $B/compare_fresh_nocoll_seen.md
+# E (PLAN.md addendum): the 'fine' network (twice the SA centres), the default's step count (this session's run was
+# stopped by hand at the plan's time limit: checkpoints/README.md gives its step), as primitive:nocoll on both sets.
+CE=checkpoints/graspgf_primitive_fine_1592.pt
+python -m graspgf_drake.score.train --data datasets/grasps/train.npz --val-fraction 0.1 --arch fine \
+    --out $W/score_fine --epochs 100000 --batch-size 64 --max-steps ${E_STEPS:-8553} --checkpoint-every 500 \
+    --val-every 5 --threads ${THREADS:-2} --seed 0
+python -m graspgf_drake.score.export $W/score_fine/best.pt $CE
+cp $W/score_fine/loss.png checkpoints/graspgf_primitive_fine_1592_loss.png
+for set in "first --objects 40" "fresh --objects-from 40"; do
+  python -m graspgf_drake.evaluate --policies primitive:nocoll --checkpoint $CE --splits seen_unseen unseen_category \
+      ${set#* } --seeds 0 --rounds 2 --workers 2 --no-progress --out $B/E_${set%% *}_nocoll
+done
+python -m graspgf_drake.evaluation.compare $B/E_first_nocoll:primitive:nocoll \
+    $C/first_nocoll_default:primitive:nocoll --markdown $B/compare_E_first_nocoll.md
+python -m graspgf_drake.evaluation.compare $B/E_fresh_nocoll:primitive:nocoll \
+    $C/fresh_nocoll_default:primitive:nocoll --allow-unpaired --markdown $B/compare_E_fresh_nocoll_unseen.md
+python -m graspgf_drake.evaluation.compare $B/E_fresh_nocoll:primitive:nocoll \
+    $C/fresh_nocoll_default_seen:primitive:nocoll --allow-unpaired --markdown $B/compare_E_fresh_nocoll_seen.md
