@@ -30,8 +30,8 @@ python -m graspgf_drake.evaluation.compare $B/fresh_nocoll:primitive:nocoll \
     $C/fresh_nocoll_default:primitive:nocoll --allow-unpaired --markdown $B/compare_fresh_nocoll_unseen.md
 python -m graspgf_drake.evaluation.compare $B/fresh_nocoll:primitive:nocoll \
     $C/fresh_nocoll_default_seen:primitive:nocoll --allow-unpaired --markdown $B/compare_fresh_nocoll_seen.md
-# E (PLAN.md addendum): the 'fine' network (twice the SA centres), the default's step count (this session's run was
-# stopped by hand at the plan's time limit: checkpoints/README.md gives its step), as primitive:nocoll on both sets.
+# E (PLAN.md addendum): the 'fine' network (twice the SA centres), the default's step count (the session's run
+# reached it: the amendment's stop by time was not needed), as primitive:nocoll on both sets.
 CE=checkpoints/graspgf_primitive_fine_1592.pt
 python -m graspgf_drake.score.train --data datasets/grasps/train.npz --val-fraction 0.1 --arch fine \
     --out $W/score_fine --epochs 100000 --batch-size 64 --max-steps ${E_STEPS:-8553} --checkpoint-every 500 \
