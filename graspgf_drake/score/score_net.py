@@ -105,16 +105,17 @@ class ScoreNetConfig:
     def wide(cls) -> "ScoreNetConfig":
         """The small network's encoder (512 points, SA 64 x 16 / 16 x 16) under the released network's
         trunk widths: joints 1024 -> 1024, trunk 1024 -> 1024, the condition concatenated again,
-        1024 -> out; raw joints, SiLU. The trunk costs little beside the encoder on a CPU (~1.2x the
-        small network's training step, 6.8 M parameters), so it asks whether the primitive is
-        limited by its trunk's capacity at a price the CPU can pay."""
+        1024 -> out; raw joints, SiLU; 6.8 M parameters. The trunk costs little beside the encoder on a
+        CPU (a bare training step ~1.2x the small's; ~460 samples/s in a real run on 2 threads), so it
+        asks whether the primitive is limited by its trunk's capacity at a price the CPU can pay."""
         return cls(joint_hidden=1024, fusion=(1024, 1024), fusion2=(1024,))
 
     @classmethod
     def fine(cls) -> "ScoreNetConfig":
         """The small network with twice the encoder's resolution: SA 128 x 16 (r 0.04) and 32 x 16
-        (r 0.08) centres instead of 64 and 16, the same widths (~2.3x the small network's training
-        step): asks whether the coarse second layer (16 centres) limits a^p's grasp."""
+        (r 0.08) centres instead of 64 and 16, the same widths and weights (training ~4x slower than
+        the small's: ~170 against ~700 samples/s on 2 threads): asks whether the coarse second layer
+        (16 centres) limits a^p's grasp."""
         pn = PointNet2Config(sa=(SAConfig(128, 0.04, 16, (32, 64)), SAConfig(32, 0.08, 16, (64, 128))))
         return cls(pointnet=pn)
 
