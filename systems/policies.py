@@ -50,18 +50,15 @@ def make_policy(kind: str, checkpoint: Path | None, close_steps: int = 25, task:
     if kind == "scripted":
         return CloseToJoints(close_steps=close_steps, horizon=horizon, action_base=task.action_base,
                              action_scale=task.action_scale)
-    if kind in ("primitive", "primitive_timed"):
+    if kind in ("primitive", "primitive_timed", "primitive_near"):  # one policy, three gates
         from systems.graspgf_primitive import GraspGFPrimitivePolicy
         from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
-        start = horizon - close_steps if kind == "primitive_timed" else 0
-        thumb = horizon - thumb_close_steps if kind == "primitive_timed" and thumb_close_steps is not None else None
-        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or PRIMITIVE_CHECKPOINT, start_step=start,
-                                                      thumb_start_step=thumb)
-    if kind == "primitive_near":
-        from systems.graspgf_primitive import GraspGFPrimitivePolicy
-        from graspgf_drake.model_paths import PRIMITIVE_CHECKPOINT
-        return GraspGFPrimitivePolicy.from_checkpoint(checkpoint or PRIMITIVE_CHECKPOINT,
-                                                      near_distance=near_distance or NEAR_DISTANCE)
+        timed = kind == "primitive_timed"
+        near = (NEAR_DISTANCE if near_distance is None else near_distance) if kind == "primitive_near" else None
+        return GraspGFPrimitivePolicy.from_checkpoint(
+            checkpoint or PRIMITIVE_CHECKPOINT, start_step=horizon - close_steps if timed else 0,
+            thumb_start_step=horizon - thumb_close_steps if timed and thumb_close_steps is not None else None,
+            near_distance=near)
     if kind in LEARNED:
         from systems.residual_policy import ResidualPolicy
         path = residual_checkpoint or learned_checkpoint(kind)
