@@ -294,6 +294,10 @@ class HandSummary:
 
 
 if __name__ == "__main__":
+    import argparse
+    argparse.ArgumentParser(prog="python -m graspgf_drake.hand_description",
+                            description="Print the ShadowHand's finger joints: limits, and which are actuated "
+                                        "(the rest are coupled to their finger's J2).").parse_args()
     s = HandSummary()
     print(f"{s.n_finger_joints} finger joints, {s.n_actuated} actuated")
     for name in FINGER_JOINTS:

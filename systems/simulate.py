@@ -17,9 +17,10 @@ one named in ``graspgf_drake.model_paths.LEARNED_CHECKPOINTS``, each on the prim
 on; ``residual`` is GraspGF's full method; ``residual_timed`` runs the full method's actor with
 ``primitive_timed``'s "when", its action 0 before tick 25), ``auto`` (the default: ``scripted``). ``auto`` will pick
 the residual policy once a trained one beats the privileged closer; today none does (docs/results.md,
-the accurate configuration, 80 episodes per split: residual 35.0 / 25.0 %, primitive_timed 31.2 /
-31.2 %, scripted 75.0 / 67.5 %; on the demo object the residual lifted it in 0 of seeds 0-2), so the
-demo shows the simulated grasp and lift with the scripted closer and names it.
+the accurate configuration, 80 episodes per split: residual 31.2 / 20.0 %, primitive_timed 31.2 /
+31.2 %, scripted 75.0 / 67.5 %; on the demo object, seeds 0-2, the residual lifted it in 0, the time-gated
+primitive in 1, the scripted closer in 3), so the demo shows the simulated grasp and lift with the scripted
+closer and names it.
 """
 
 from __future__ import annotations
