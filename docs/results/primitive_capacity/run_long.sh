@@ -3,7 +3,9 @@
 # checkpoint exported (the longest fit, not the validation minimum), probed without physics, then run as
 # primitive:nocoll on both evaluation sets and paired with the default's records of the same episodes.
 # W=/tmp/rl6 by default holds the training folder (scratch); training resumes after a kill. L_STEPS overrides the
-# step count (the session's run: see docs/results_log.md for the step it was stopped at).
+# step count. The session's 19 000-step records (L19k_*: primitive:nocoll, both sets) came from this run's last.pt
+# at step 19 000, exported by hand (not kept); the training command below with --max-steps 19000 and another --out
+# reproduces it (the run is deterministic: its validation minimum equals the default's, step for step).
 set -e
 cd "$(dirname "$0")/../../.." && source .venv/bin/activate
 W=${W:-/tmp/rl6}; B=docs/results/primitive_capacity; C=docs/results/category_coverage
